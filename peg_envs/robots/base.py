@@ -1,0 +1,85 @@
+"""The smallest robot interface the primitive controller needs.
+
+Every backend (the MuJoCo simulation, a remote robot behind a network bridge, a safety wrapper, a user's
+driver for a physical arm) implements :class:`Robot`. Units are SI everywhere: metres, radians, newtons,
+newton-metres, seconds. All vectors are expressed in the robot's base frame (the world frame of the
+simulation); orientations are unit quaternions in MuJoCo's ``(w, x, y, z)`` order.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class RobotFault(RuntimeError):
+    """Raised when a robot refuses a command because it is (or has just been) stopped by a fault."""
+
+
+@dataclass(frozen=True)
+class ToolState:
+    """State of the tool point (the peg tip frame) as the controller sees it.
+
+    :param position: tool position in the base frame (m), shape (3,)
+    :param quaternion: tool orientation ``(w, x, y, z)`` in the base frame, shape (4,)
+    :param linear_velocity: tool linear velocity in the base frame (m/s), shape (3,)
+    :param angular_velocity: tool angular velocity in the base frame (rad/s), shape (3,)
+    :param force: external force acting ON the tool, base frame (N), shape (3,), as an F/T sensor reports it after tare
+    :param torque: external torque acting on the tool about the tool point, base frame (N m), shape (3,)
+    :param time: robot clock (s)
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    time: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """Force and torque stacked, shape (6,)."""
+        return np.concatenate([self.force, self.torque])
+
+    @property
+    def twist(self) -> np.ndarray:
+        """Linear and angular velocity stacked, shape (6,)."""
+        return np.concatenate([self.linear_velocity, self.angular_velocity])
+
+
+class Robot(abc.ABC):
+    """A Cartesian-velocity-controlled arm holding a peg, with a wrist force/torque sensor.
+
+    Implementations command a twist for one control period at a time; holding the same twist over many
+    periods is how the controller executes a primitive. ``stop`` must bring the tool to rest and is
+    always safe to call.
+    """
+
+    #: seconds a single :meth:`command_twist` holds its twist
+    control_period: float = 0.005
+
+    @abc.abstractmethod
+    def read_state(self) -> ToolState:
+        """Return the current tool state without moving."""
+
+    @abc.abstractmethod
+    def command_twist(self, twist: np.ndarray) -> ToolState:
+        """Hold ``twist`` = (vx, vy, vz, wx, wy, wz) (m/s, rad/s, base frame) for one control period.
+
+        :return: the tool state at the end of the period
+        """
+
+    @abc.abstractmethod
+    def stop(self) -> ToolState:
+        """Bring the tool to rest (zero twist) and return the state."""
+
+    @abc.abstractmethod
+    def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
+        """Move the tool, free of contact, to a pose; used by ``reset``. May be slow on real hardware."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook, most robots hold nothing to release
+        """Release connections and resources."""
