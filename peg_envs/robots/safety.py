@@ -1,0 +1,148 @@
+"""A Robot wrapper that enforces workspace, speed and force limits and latches every fault."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from peg_envs.robots.base import Robot, RobotFault, ToolState
+
+
+class SafetyRobot(Robot):
+    """Wrap any Robot with hard limits; on a violation it stops the robot and refuses to move until reset.
+
+    Checks, in this order: before a twist is sent, the commanded speeds and the position it would reach
+    after one control period (so a command never carries the tool out of the workspace); after every
+    command and every :meth:`read_state`, the measured force, torque, speeds and position. Any violation,
+    and any :class:`~peg_envs.robots.base.RobotFault` of the wrapped robot, latches a fault: the robot is
+    stopped, :meth:`command_twist` and :meth:`move_to` raise RobotFault until :meth:`reset_fault` is called.
+    :meth:`stop` and :meth:`read_state` always go through (stopping and looking are always safe);
+    a violation seen by :meth:`read_state` latches the fault but returns the state instead of raising.
+
+    :param robot: the robot to guard
+    :param workspace_low: lower corner of the box the tool point must stay in, base frame (m); None: unbounded
+    :param workspace_high: upper corner of that box (m); None: unbounded
+    :param max_linear_speed: largest commanded tool speed (m/s)
+    :param max_angular_speed: largest commanded tool angular speed (rad/s)
+    :param max_force: largest norm of the external force on the tool (N)
+    :param max_torque: largest norm of the external torque on the tool (N m)
+    :param measured_speed_factor: a measured speed above this multiple of its limit is a fault too
+        (contact can make the measured speed overshoot the commanded one a little)
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        workspace_low: Sequence[float] | np.ndarray | None = None,
+        workspace_high: Sequence[float] | np.ndarray | None = None,
+        max_linear_speed: float = 0.05,
+        max_angular_speed: float = 0.5,
+        max_force: float = 20.0,
+        max_torque: float = 2.0,
+        measured_speed_factor: float = 2.0,
+    ) -> None:
+        self.robot = robot
+        self.workspace_low = np.full(3, -np.inf) if workspace_low is None else np.asarray(workspace_low, dtype=float)
+        self.workspace_high = np.full(3, np.inf) if workspace_high is None else np.asarray(workspace_high, dtype=float)
+        if self.workspace_low.shape != (3,) or self.workspace_high.shape != (3,) or np.any(self.workspace_low > self.workspace_high):
+            raise ValueError("workspace_low and workspace_high must be 3-vectors with low <= high")
+        self.max_linear_speed = max_linear_speed
+        self.max_angular_speed = max_angular_speed
+        self.max_force = max_force
+        self.max_torque = max_torque
+        self.measured_speed_factor = measured_speed_factor
+        self.control_period = robot.control_period
+        #: why the robot was stopped, or None while no fault is latched
+        self.fault: str | None = None
+        # The state after the last call predicts where a twist leads without an extra read per period.
+        self._last: ToolState | None = None
+
+    @property
+    def faulted(self) -> bool:
+        """Whether a fault is latched."""
+        return self.fault is not None
+
+    def _in_workspace(self, position: np.ndarray) -> bool:
+        return bool(np.all(position >= self.workspace_low) and np.all(position <= self.workspace_high))
+
+    def _violation(self, state: ToolState) -> str | None:
+        force, torque = float(np.linalg.norm(state.force)), float(np.linalg.norm(state.torque))
+        if force > self.max_force:
+            return f"force {force:.3g} N above the limit of {self.max_force} N"
+        if torque > self.max_torque:
+            return f"torque {torque:.3g} N m above the limit of {self.max_torque} N m"
+        speed, turn = float(np.linalg.norm(state.linear_velocity)), float(np.linalg.norm(state.angular_velocity))
+        if speed > self.measured_speed_factor * self.max_linear_speed:
+            return f"measured speed {speed:.3g} m/s above {self.measured_speed_factor} x the limit of {self.max_linear_speed} m/s"
+        if turn > self.measured_speed_factor * self.max_angular_speed:
+            return f"measured angular speed {turn:.3g} rad/s above {self.measured_speed_factor} x the limit"
+        if not self._in_workspace(np.asarray(state.position)):
+            return f"tool at {np.round(state.position, 4).tolist()} m left the workspace"
+        return None
+
+    def _trip(self, reason: str) -> RobotFault:
+        if self.fault is None:
+            self.fault = reason
+        self._last = self.robot.stop()
+        return RobotFault(f"safety stop: {reason}")
+
+    def _refuse_if_faulted(self) -> None:
+        if self.fault is not None:
+            raise RobotFault(f"safety stop latched ({self.fault}); call reset_fault() after making the cell safe")
+
+    def _checked(self, state: ToolState) -> ToolState:
+        self._last = state
+        reason = self._violation(state)
+        if reason is not None:
+            raise self._trip(reason)
+        return state
+
+    def read_state(self) -> ToolState:
+        state = self._last = self.robot.read_state()
+        reason = self._violation(state)
+        if reason is not None and self.fault is None:
+            self._trip(reason)
+        return state
+
+    def command_twist(self, twist: np.ndarray) -> ToolState:
+        self._refuse_if_faulted()
+        twist = np.asarray(twist, dtype=float)
+        if twist.shape != (6,) or not np.all(np.isfinite(twist)):
+            raise self._trip(f"malformed twist {twist.tolist()}")
+        if np.linalg.norm(twist[:3]) > self.max_linear_speed:
+            raise self._trip(f"commanded speed {np.linalg.norm(twist[:3]):.3g} m/s above the limit of {self.max_linear_speed} m/s")
+        if np.linalg.norm(twist[3:]) > self.max_angular_speed:
+            raise self._trip(f"commanded angular speed above the limit of {self.max_angular_speed} rad/s")
+        current = self._last if self._last is not None else self.read_state()
+        if not self._in_workspace(np.asarray(current.position) + twist[:3] * self.control_period):
+            raise self._trip(f"command would leave the workspace from {np.round(current.position, 4).tolist()} m")
+        try:
+            state = self.robot.command_twist(twist)
+        except RobotFault as error:
+            raise self._trip(f"robot fault: {error}") from error
+        return self._checked(state)
+
+    def stop(self) -> ToolState:
+        self._last = self.robot.stop()
+        return self._last
+
+    def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
+        self._refuse_if_faulted()
+        if not self._in_workspace(np.asarray(position, dtype=float)):
+            raise self._trip(f"move_to target {np.asarray(position).tolist()} m outside the workspace")
+        try:
+            state = self.robot.move_to(position, quaternion)
+        except RobotFault as error:
+            raise self._trip(f"robot fault: {error}") from error
+        return self._checked(state)
+
+    def reset_fault(self) -> ToolState:
+        """Clear the latched fault (an explicit decision of the operator or the calling code) and return the state."""
+        self.fault = None
+        reset = getattr(self.robot, "reset_fault", None)
+        self._last = reset() if reset is not None else self.robot.read_state()
+        return self._last
+
+    def close(self) -> None:
+        self.robot.close()
