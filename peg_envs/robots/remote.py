@@ -249,7 +249,9 @@ class RemoteRobot(Robot):
         # A refusal before the server could read our id (busy, too_large) carries id null.
         if reply.get("id") != self._next_id and not (reply.get("id") is None and not reply.get("ok")):
             self._drop()
-            raise RobotConnectionError(f"robot server at {self._where} answered request {reply.get('id')}, not {self._next_id}")
+            raise RobotConnectionError(
+                f"robot server at {self._where} answered request {reply.get('id')}, not {self._next_id}"
+            )
         if not reply.get("ok"):
             error = reply.get("error") or {}
             code, message = str(error.get("code", "internal")), str(error.get("message", ""))
@@ -271,7 +273,10 @@ class RemoteRobot(Robot):
         return self._state("stop")
 
     def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
-        args = {"position": np.asarray(position, dtype=float).tolist(), "quaternion": np.asarray(quaternion, dtype=float).tolist()}
+        args = {
+            "position": np.asarray(position, dtype=float).tolist(),
+            "quaternion": np.asarray(quaternion, dtype=float).tolist(),
+        }
         return self._state("move_to", args, timeout=self.move_timeout)
 
     def reset_fault(self) -> ToolState:

@@ -45,7 +45,8 @@ class SafetyRobot(Robot):
         self.robot = robot
         self.workspace_low = np.full(3, -np.inf) if workspace_low is None else np.asarray(workspace_low, dtype=float)
         self.workspace_high = np.full(3, np.inf) if workspace_high is None else np.asarray(workspace_high, dtype=float)
-        if self.workspace_low.shape != (3,) or self.workspace_high.shape != (3,) or np.any(self.workspace_low > self.workspace_high):
+        shapes_ok = self.workspace_low.shape == (3,) and self.workspace_high.shape == (3,)
+        if not shapes_ok or np.any(self.workspace_low > self.workspace_high):
             raise ValueError("workspace_low and workspace_high must be 3-vectors with low <= high")
         self.max_linear_speed = max_linear_speed
         self.max_angular_speed = max_angular_speed
@@ -74,7 +75,7 @@ class SafetyRobot(Robot):
             return f"torque {torque:.3g} N m above the limit of {self.max_torque} N m"
         speed, turn = float(np.linalg.norm(state.linear_velocity)), float(np.linalg.norm(state.angular_velocity))
         if speed > self.measured_speed_factor * self.max_linear_speed:
-            return f"measured speed {speed:.3g} m/s above {self.measured_speed_factor} x the limit of {self.max_linear_speed} m/s"
+            return f"measured speed {speed:.3g} m/s above {self.measured_speed_factor} x the limit"
         if turn > self.measured_speed_factor * self.max_angular_speed:
             return f"measured angular speed {turn:.3g} rad/s above {self.measured_speed_factor} x the limit"
         if not self._in_workspace(np.asarray(state.position)):
@@ -111,7 +112,7 @@ class SafetyRobot(Robot):
         if twist.shape != (6,) or not np.all(np.isfinite(twist)):
             raise self._trip(f"malformed twist {twist.tolist()}")
         if np.linalg.norm(twist[:3]) > self.max_linear_speed:
-            raise self._trip(f"commanded speed {np.linalg.norm(twist[:3]):.3g} m/s above the limit of {self.max_linear_speed} m/s")
+            raise self._trip(f"commanded speed above the limit of {self.max_linear_speed} m/s")
         if np.linalg.norm(twist[3:]) > self.max_angular_speed:
             raise self._trip(f"commanded angular speed above the limit of {self.max_angular_speed} rad/s")
         current = self._last if self._last is not None else self.read_state()

@@ -286,7 +286,8 @@ class RobotServer:
             try:
                 reply = self.handle(decode_payload(payload))
             except ProtocolError as error:
-                reply = {"v": PROTOCOL_VERSION, "id": None, "ok": False, "error": {"code": error.code, "message": error.message}}
+                reply = {"v": PROTOCOL_VERSION, "id": None, "ok": False}
+                reply["error"] = {"code": error.code, "message": error.message}
             if not reply["ok"]:
                 logger.info("%s: refused (%s) %s", client.peer, reply["error"]["code"], reply["error"]["message"])
             if not self._send(client, reply):
@@ -401,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="peg-robot-server",
         description="Serve a local Robot (a physical arm's driver, or the MuJoCo digital twin) to a remote "
-        "PegRealEnv / RemoteRobot over TCP, protocol version %d (see peg_envs.robots.remote)." % PROTOCOL_VERSION,
+        f"PegRealEnv / RemoteRobot over TCP, protocol version {PROTOCOL_VERSION} (see peg_envs.robots.remote).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument(
