@@ -29,6 +29,11 @@ def test_help_documents_every_option():
     assert re.search(r"--host HOST\s+interface to bind.*\(default: 127\.0\.0\.1\)", text, re.S)
 
 
+def test_help_never_shows_the_token(monkeypatch):
+    monkeypatch.setenv("PEG_ROBOT_TOKEN", "very-secret")
+    assert "very-secret" not in build_parser().format_help()
+
+
 def test_load_robot_rejects_bad_specs():
     with pytest.raises(ValueError):
         load_robot("no_colon_here")

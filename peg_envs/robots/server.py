@@ -424,9 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="TCP port; 0 picks a free port (printed at start)")
     parser.add_argument(
         "--token",
-        default=os.environ.get("PEG_ROBOT_TOKEN"),
-        help="shared token every request must carry (default: the PEG_ROBOT_TOKEN environment variable, "
-        "which keeps it out of the process list); unset means no token",
+        default=argparse.SUPPRESS,
+        help="shared token every request must carry; without this option the PEG_ROBOT_TOKEN environment "
+        "variable is used (it keeps the token out of the process list), and without that no token is asked",
     )
     parser.add_argument(
         "--watchdog",
@@ -448,8 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="twists turning faster than this are refused as out of range (rad/s)",
     )
     safety = parser.add_argument_group(
-        "safety layer", "any of these wraps the robot in peg_envs.robots.safety.SafetyRobot, which stops on a fault "
-        "and refuses commands until a client sends reset_fault"
+        "safety layer",
+        "any of these wraps the robot in peg_envs.robots.safety.SafetyRobot, which stops on a fault and refuses "
+        "commands until a client sends reset_fault; a limit not given takes SafetyRobot's default (20 N, 2 N m, "
+        "no workspace bound, 0.05 m/s, 0.5 rad/s)",
     )
     safety.add_argument("--max-force", type=float, default=None, help="largest tool force before a fault stop (N)")
     safety.add_argument("--max-torque", type=float, default=None, help="largest tool torque before a fault stop (N m)")
@@ -484,7 +486,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         robot,
         host=args.host,
         port=args.port,
-        token=args.token or None,
+        token=getattr(args, "token", None) or os.environ.get("PEG_ROBOT_TOKEN") or None,
         watchdog=args.watchdog,
         max_message_bytes=args.max_message_bytes,
         max_linear_speed=args.max_linear_speed,
