@@ -1,0 +1,150 @@
+"""The one primitive controller: runs any :class:`~peg_envs.primitives.Primitive` on any
+:class:`~peg_envs.robots.base.Robot` until it exits, using nothing but the Robot interface.
+
+Exit conditions, tested after every control period in this order:
+
+* ``"fault"``: the robot raised :class:`~peg_envs.robots.base.RobotFault` (a simulation gone unstable, a
+  real robot's protective stop);
+* ``"safety"``: the external force exceeds ``safety_force`` or the torque ``safety_torque`` (far above any
+  f_lim), or the tool leaves the workspace;
+* ``"force"``: the wrench projected on the commanded motion exceeds f_lim, ``|<v_d, F_ext>| / |v_d| > f_lim``
+  (for a rotation, the torque about the axis over the primitive's lever arm);
+* ``"travel"``: the tool has moved the travel limit from where the primitive started (distance for a
+  translation or insertion, rotation angle for a rotation);
+* ``"timeout"``: the primitive has run for its time-out;
+* ``"no_motion"``: the commanded twist is zero (nothing is run).
+
+The last control period is shortened in speed so that a free motion ends at the travel limit rather than
+up to one period past it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from peg_envs.primitives import Primitive
+from peg_envs.robots.base import Robot, RobotFault, ToolState
+from peg_envs.rotations import quat_angle, quat_conj, quat_mul
+
+EXIT_REASONS = ("force", "travel", "timeout", "safety", "fault", "no_motion")
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box (robot base frame) the tool point must stay in, and the largest tilt from vertical.
+
+    :param low: lower corner (m), shape (3,)
+    :param high: upper corner (m), shape (3,)
+    :param max_tilt: largest angle between the tool axis and the vertical (rad)
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    max_tilt: float = math.radians(20.0)
+
+    def violation(self, state: ToolState) -> str | None:
+        p = state.position
+        if (p < self.low).any() or (p > self.high).any():
+            return f"tool left the workspace at {np.round(p * 1e3, 1)} mm"
+        x, y = state.quaternion[1], state.quaternion[2]
+        # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
+        if 1.0 - 2.0 * (x * x + y * y) < math.cos(self.max_tilt):
+            return "tool tilted beyond the workspace limit"
+        return None
+
+
+@dataclass(frozen=True)
+class PrimitiveResult:
+    """What happened when a primitive ran.
+
+    :param exit_reason: one of :data:`EXIT_REASONS`
+    :param travel: distance (m) or angle (rad) moved from the start, measured at the exit
+    :param duration: robot time the primitive took (s)
+    :param steps: number of control periods
+    :param state: tool state after the final stop
+    :param detail: human-readable detail of a safety stop or fault, else ``""``
+    """
+
+    exit_reason: str
+    travel: float
+    duration: float
+    steps: int
+    state: ToolState
+    detail: str = ""
+
+
+class PrimitiveController:
+    """Executes primitives on a robot.
+
+    :param robot: any :class:`Robot`
+    :param workspace: where the tool must stay (``None``: anywhere)
+    :param safety_force: external force that stops any primitive (N), far above the 5 N f_lim bound
+    :param safety_torque: external torque that stops any primitive (N m)
+    """
+
+    def __init__(self, robot: Robot, workspace: Workspace | None = None, safety_force: float = 30.0,
+                 safety_torque: float = 3.0) -> None:
+        self.robot = robot
+        self.workspace = workspace
+        self.safety_force = safety_force
+        self.safety_torque = safety_torque
+
+    def run(self, primitive: Primitive) -> PrimitiveResult:
+        robot = self.robot
+        twist = np.asarray(primitive.twist, dtype=np.float64)
+        rotation = primitive.is_rotation
+        motion = twist[3:] if rotation else twist[:3]
+        speed = float(np.linalg.norm(motion))
+        start = robot.read_state()
+        if speed == 0.0:
+            return PrimitiveResult("no_motion", 0.0, 0.0, 0, start)
+        unit = motion / speed
+        # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
+        limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim
+        step_travel = speed * robot.control_period
+        p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
+        safety_f2, safety_t2 = self.safety_force**2, self.safety_torque**2
+        workspace = self.workspace
+        travel, steps, reason, detail = 0.0, 0, "timeout", ""
+        state = start
+        try:
+            while True:
+                remaining = primitive.travel_limit - travel
+                cmd = twist if remaining >= step_travel else twist * max(remaining / step_travel, 0.0)
+                state = robot.command_twist(cmd)
+                steps += 1
+                f, tau = state.force, state.torque
+                if f @ f > safety_f2 or tau @ tau > safety_t2:
+                    reason, detail = "safety", f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
+                    break
+                if workspace is not None:
+                    detail = workspace.violation(state) or ""
+                    if detail:
+                        reason = "safety"
+                        break
+                if abs(unit @ (tau if rotation else f)) > limit:
+                    reason = "force"
+                    break
+                if rotation:
+                    travel = quat_angle(quat_mul(q0_inv, state.quaternion))
+                else:
+                    d = state.position - p0
+                    travel = math.sqrt(d @ d)
+                if travel >= primitive.travel_limit - 1e-3 * step_travel:
+                    reason = "travel"
+                    break
+                if state.time - t0 >= primitive.timeout:
+                    reason = "timeout"
+                    break
+            state = robot.stop()
+        except RobotFault as err:
+            reason, detail = "fault", str(err)
+        if rotation:
+            travel = quat_angle(quat_mul(q0_inv, state.quaternion))
+        else:
+            d = state.position - p0
+            travel = math.sqrt(d @ d)
+        return PrimitiveResult(reason, travel, state.time - t0, steps, state, detail)

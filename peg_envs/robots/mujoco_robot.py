@@ -1,0 +1,261 @@
+"""The simulated robot: a peg held by a Cartesian impedance in MuJoCo, with a wrist F/T sensor.
+
+The peg hangs from a massive "driver" body on three slide and three hinge joints (yaw, pitch, roll, all
+anchored at the peg tip). Each joint carries an integrating velocity actuator (its activation is the
+impedance set-point, ramped inside the physics so that one control period costs no Python per physics
+step) plus a velocity feed-forward, which together act as a spring-damper ``kp (q_ref - q) + kv (v_ref - v)``:
+an exact Cartesian impedance for translation and, at the small tilts of this task, for rotation.
+
+The wrench comes from MuJoCo force and torque sensors between the driver and the peg, as a real wrist F/T
+sensor measures it: it includes the peg's weight and inertia (:meth:`tare` removes the weight at rest), and
+optional Gaussian noise and a first-order low-pass filter. The sensor site sits at the tip, which gives the
+torque about the tool point directly, the same wrench a wrist sensor gives after the tool transform.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from peg_envs.geometry import PegShape, hole_geoms_xml, peg_mesh_xml
+from peg_envs.robots.base import Robot, RobotFault, ToolState
+from peg_envs.rotations import quat_to_euler_zyx, yaw_quat
+
+_G = 9.81
+
+
+def _scene_xml(shape: PegShape, *, timestep: float, hole_depth: float, peg_length: float, peg_mass: float,
+               driver_mass: float, driver_inertia: float, stiffness: float, rot_stiffness: float, damping: float,
+               rot_damping: float, friction: float, solref: tuple[float, float], solimp: tuple[float, float, float],
+               wall_thickness: float) -> str:
+    actuators = []
+    for j, (kp, kv) in enumerate([(stiffness, damping)] * 3 + [(rot_stiffness, rot_damping)] * 3):
+        # activation = set-point (integrated velocity command); actrange is generous, the controller's
+        # workspace limit is the real bound
+        actuators.append(
+            f'<general name="imp{j}" joint="j{j}" dyntype="integrator" biastype="affine" gainprm="{kp}" '
+            f'biasprm="0 {-kp} {-kv}" actlimited="true" actrange="-1 1" ctrllimited="false"/>'
+        )
+    for j, kv in enumerate([damping] * 3 + [rot_damping] * 3):
+        actuators.append(f'<motor name="ff{j}" joint="j{j}" gear="{kv}" ctrllimited="false"/>')
+    return f"""
+<mujoco model="peg_in_hole_{shape.name}">
+  <option timestep="{timestep}" integrator="implicitfast" cone="elliptic" gravity="0 0 {-_G}"/>
+  <compiler angle="radian"/>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <default>
+    <default class="contact">
+      <geom condim="4" friction="{friction} 0.005 0.0001" solref="{solref[0]} {solref[1]}"
+            solimp="{solimp[0]} {solimp[1]} {solimp[2]}" rgba="0.6 0.6 0.65 1"/>
+    </default>
+  </default>
+  <asset>{peg_mesh_xml(shape, peg_length)}</asset>
+  <worldbody>
+    <light pos="0 0 0.5" dir="0 0 -1"/>
+    <camera name="side" pos="0.18 -0.18 0.12" xyaxes="0.707 0.707 0 -0.3 0.3 0.9"/>
+    <body name="hole" pos="0 0 0">
+      {hole_geoms_xml(shape, hole_depth, wall_thickness, 0.01, "contact")}
+    </body>
+    <body name="driver" pos="0 0 0" gravcomp="1">
+      <inertial pos="0 0 0" mass="{driver_mass}" diaginertia="{driver_inertia} {driver_inertia} {driver_inertia}"/>
+      <joint name="j0" type="slide" axis="1 0 0"/>
+      <joint name="j1" type="slide" axis="0 1 0"/>
+      <joint name="j2" type="slide" axis="0 0 1"/>
+      <joint name="j3" type="hinge" axis="0 0 1"/>
+      <joint name="j4" type="hinge" axis="0 1 0"/>
+      <joint name="j5" type="hinge" axis="1 0 0"/>
+      <body name="peg" pos="0 0 0" gravcomp="1">
+        <geom name="peg" class="contact" type="mesh" mesh="peg" mass="{peg_mass}" rgba="0.85 0.55 0.2 1"/>
+        <site name="tip" pos="0 0 0" size="0.004"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>{"".join(actuators)}</actuator>
+  <sensor>
+    <framepos objtype="site" objname="tip"/>
+    <framequat objtype="site" objname="tip"/>
+    <framelinvel objtype="site" objname="tip"/>
+    <frameangvel objtype="site" objname="tip"/>
+    <force site="tip"/>
+    <torque site="tip"/>
+  </sensor>
+</mujoco>
+"""
+
+
+class MujocoRobot(Robot):
+    """A simulated peg-holding robot; see the module docstring for the model.
+
+    :param shape: the peg-hole pair
+    :param timestep: physics time step (s); contacts stay stable up to about half ``solref[0]``
+    :param control_period: seconds one :meth:`command_twist` holds its twist; a multiple of ``timestep``
+    :param hole_depth: depth of the hole (m)
+    :param peg_length: length of the peg (m)
+    :param peg_mass: mass of the peg, seen by the F/T sensor (kg)
+    :param driver_mass: effective translational mass of the arm behind the sensor (kg)
+    :param driver_inertia: effective rotational inertia of the arm about the tip (kg m^2)
+    :param stiffness: translational impedance stiffness (N/m)
+    :param rot_stiffness: rotational impedance stiffness (N m / rad)
+    :param damping_ratio: damping of both impedances relative to critical
+    :param friction: sliding friction coefficient of peg and hole
+    :param solref: MuJoCo contact ``solref`` (time constant s, damping ratio); 4 ms or less gives impact spikes
+    :param solimp: MuJoCo contact ``solimp``
+    :param wall_thickness: radial thickness of the hole walls (m)
+    :param force_noise: standard deviation of Gaussian noise on each force component (N)
+    :param torque_noise: standard deviation of Gaussian noise on each torque component (N m)
+    :param filter_cutoff: cut-off frequency of a first-order low-pass filter on the wrench (Hz), applied once per
+        control period; ``None`` for no filter
+    :param max_penetration: contact penetration beyond which the simulation counts as unstable (m)
+    :param seed: seed of the sensor noise
+    """
+
+    def __init__(
+        self,
+        shape: PegShape,
+        *,
+        timestep: float = 0.005,
+        control_period: float = 0.025,
+        hole_depth: float = 0.02,
+        peg_length: float = 0.05,
+        peg_mass: float = 0.1,
+        driver_mass: float = 1.0,
+        driver_inertia: float = 1e-3,
+        stiffness: float = 2000.0,
+        rot_stiffness: float = 2.0,
+        damping_ratio: float = 1.0,
+        friction: float = 0.3,
+        solref: tuple[float, float] = (0.02, 1.0),
+        solimp: tuple[float, float, float] = (0.95, 0.99, 0.001),
+        wall_thickness: float = 0.08,
+        force_noise: float = 0.0,
+        torque_noise: float = 0.0,
+        filter_cutoff: float | None = None,
+        max_penetration: float = 0.002,
+        seed: int | None = None,
+    ) -> None:
+        n_sub = round(control_period / timestep)
+        if n_sub < 1 or abs(n_sub * timestep - control_period) > 1e-9:
+            raise ValueError(f"control_period {control_period} must be a whole multiple of timestep {timestep}")
+        self.shape = shape
+        self.control_period = control_period
+        self.peg_length = peg_length
+        self.hole_depth = hole_depth
+        self.force_noise = force_noise
+        self.torque_noise = torque_noise
+        self.filter_cutoff = filter_cutoff
+        self.max_penetration = max_penetration
+        self._n_sub = n_sub
+        total_mass = driver_mass + peg_mass
+        damping = 2.0 * damping_ratio * math.sqrt(stiffness * total_mass)
+        rot_damping = 2.0 * damping_ratio * math.sqrt(rot_stiffness * driver_inertia)
+        xml = _scene_xml(shape, timestep=timestep, hole_depth=hole_depth, peg_length=peg_length, peg_mass=peg_mass,
+                         driver_mass=driver_mass, driver_inertia=driver_inertia, stiffness=stiffness,
+                         rot_stiffness=rot_stiffness, damping=damping, rot_damping=rot_damping, friction=friction,
+                         solref=solref, solimp=solimp, wall_thickness=wall_thickness)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self._hole_body = self.model.body("hole").id
+        self._tip_site = self.model.site("tip").id
+        self._noise_std = np.array([force_noise] * 3 + [torque_noise] * 3)
+        self._rng = np.random.default_rng(seed)
+        self._alpha = 1.0 if filter_cutoff is None else 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * control_period)
+        self._tare = np.zeros(6)
+        self._filtered = np.zeros(6)
+        self.fault: str | None = None
+
+    # --- simulation-only API -------------------------------------------------------------------------------
+    def set_hole_pose(self, position: np.ndarray, yaw: float) -> None:
+        """Place the hole (its top-surface centre at ``position`` (m), turned by ``yaw`` (rad)); resets the physics."""
+        self.model.body_pos[self._hole_body] = position
+        self.model.body_quat[self._hole_body] = yaw_quat(yaw)
+        mujoco.mj_resetData(self.model, self.data)
+        self.fault = None
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed the sensor noise."""
+        self._rng = np.random.default_rng(seed)
+
+    # --- Robot interface -------------------------------------------------------------------------------------
+    def read_state(self) -> ToolState:
+        return self._state()
+
+    def command_twist(self, twist: np.ndarray) -> ToolState:
+        if self.fault is not None:
+            raise RobotFault(self.fault)
+        d = self.data
+        ctrl = d.ctrl
+        ctrl[0], ctrl[1], ctrl[2] = twist[0], twist[1], twist[2]
+        if twist[3] or twist[4] or twist[5]:
+            ctrl[3:6] = self._hinge_rates(twist[3], twist[4], twist[5])
+        else:
+            ctrl[3:6] = 0.0
+        ctrl[6:] = ctrl[:6]
+        t0 = d.time
+        mujoco.mj_step(self.model, d, self._n_sub)
+        self._check_fault(t0)
+        return self._state()
+
+    def stop(self) -> ToolState:
+        """Zero the twist and re-anchor the set-point at the measured pose, so no contact preload remains."""
+        d = self.data
+        d.ctrl[:] = 0.0
+        d.act[:] = d.qpos[:6]
+        if self.fault is None:
+            t0 = d.time
+            mujoco.mj_step(self.model, d, self._n_sub)
+            self._check_fault(t0)
+        return self.read_state()
+
+    def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
+        """Place the tool at rest at a pose (the simulation teleports it) and settle one control period."""
+        d = self.data
+        rpy = quat_to_euler_zyx(quaternion)
+        d.qpos[:3] = position
+        d.qpos[3:6] = rpy[::-1]
+        d.qvel[:] = 0.0
+        d.act[:] = d.qpos[:6]
+        d.ctrl[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+        t0 = d.time
+        mujoco.mj_step(self.model, d, self._n_sub)
+        self._check_fault(t0)
+        return self.read_state()
+
+    def tare(self) -> None:
+        """Zero the F/T sensor at the current (resting, contact-free) reading, as done before each episode."""
+        self._tare = self.data.sensordata[13:19].copy()
+        self._filtered = np.zeros(6)
+
+    # --- internals ---------------------------------------------------------------------------------------------
+    def _hinge_rates(self, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
+        """Rates of the (yaw, pitch, roll) hinges that give the world-frame angular velocity (wx, wy, wz)."""
+        q = self.data.qpos
+        cy, sy, cp, sp = math.cos(q[3]), math.sin(q[3]), math.cos(q[4]), math.sin(q[4])
+        # inverse of w = yaw_rate z + pitch_rate Rz(yaw) y + roll_rate Rz(yaw) Ry(pitch) x
+        roll_rate = (cy * wx + sy * wy) / cp
+        return wz + sp * roll_rate, -sy * wx + cy * wy, roll_rate
+
+    def _state(self, buf: np.ndarray | None = None) -> ToolState:
+        d = self.data
+        if buf is None:
+            buf = d.sensordata.copy()
+        # MuJoCo's force/torque sensors give the wrench the driver exerts on the peg (site frame, torque about
+        # the tip): after tare and at quasi-static motion, the external wrench on the peg is its negative
+        local = self._tare - buf[13:19]
+        if self.force_noise or self.torque_noise:
+            local += self._rng.normal(0.0, 1.0, 6) * self._noise_std
+        if self.filter_cutoff is not None:
+            self._filtered += self._alpha * (local - self._filtered)
+            local = self._filtered.copy()
+        world = local.reshape(2, 3) @ d.site_xmat[self._tip_site].reshape(3, 3).T
+        return ToolState(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0], world[1], d.time)
+
+    def _check_fault(self, t0: float) -> None:
+        d = self.data
+        # on a non-finite or huge state MuJoCo resets the data itself, which rewinds the clock
+        if d.time <= t0:
+            self.fault = "simulation unstable: non-finite or huge state (MuJoCo reset it)"
+        elif d.ncon and d.contact.dist[: d.ncon].min() < -self.max_penetration:
+            self.fault = f"simulation unstable: contact penetration beyond {self.max_penetration * 1e3:.1f} mm"

@@ -1,0 +1,146 @@
+"""The peg-in-hole task, shared by the simulated and the real-robot env: reset poses, observation, reward
+and success, computed from a :class:`~peg_envs.robots.base.ToolState` and hole poses.
+
+A hole pose is its top-surface centre (m, base frame) and its yaw about the vertical (rad); holes are level.
+The *nominal* hole pose is what the agent is told; the *true* pose (nominal plus noise) is where the hole
+is, and only reward and success use it.
+
+Observation (float32, shape (18,)), in the nominal hole frame:
+
+=====  ======================================================  ======  ==============
+index  quantity                                                unit    clipped to
+=====  ======================================================  ======  ==============
+0:3    tip position relative to the nominal hole                cm      +-10
+3:6    peg orientation relative to the nominal hole, rotvec    deg     +-180
+6:9    tip linear velocity                                      cm/s    +-10
+9:12   angular velocity                                         deg/s   +-180
+12:15  external force on the peg                                N       +-50
+15:18  external torque on the peg about the tip                 N cm    +-500
+=====  ======================================================  ======  ==============
+
+Centimetres and degrees keep every entry of order 1 to 10 at the scale of the task; the clip bounds lie
+beyond the workspace and the safety limits, so they only cut transient spikes (a saturating sensor).
+
+Reward ``10 ** (3 - d)`` with ``d`` the distance (cm) from the tip to the goal, the true hole's axis at
+``goal_depth`` below its top surface. In cm the reward spans about 1e-4 at the reset distance to 1000
+at the goal; in mm it underflows to 0 almost everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from peg_envs.controller import Workspace
+from peg_envs.robots.base import ToolState
+from peg_envs.rotations import quat_mul, quat_rotate, quat_to_rotvec, yaw_quat
+
+OBS_DIM = 18
+_OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class HolePose:
+    """Top-surface centre ``position`` (m, shape (3,)) and ``yaw`` (rad) of a level hole."""
+
+    position: np.ndarray
+    yaw: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        """(x, y, z, yaw) in m and rad."""
+        return np.array([*self.position, self.yaw])
+
+
+@dataclass(frozen=True)
+class PegTask:
+    """Constants of the task (the paper's simulation setup by default).
+
+    :param hole_noise_std: standard deviation of the true hole pose about the nominal on (x, y, yaw) (m, m, rad)
+    :param start_height: height of the tip above the nominal hole's top surface at reset (m)
+    :param start_xy_range: half-width of the uniform reset range of the tip's x and y (m)
+    :param start_yaw_range: half-width of the uniform reset range of the peg's yaw (rad)
+    :param goal_depth: depth of the goal below the top surface, i.e. the hole's bottom (m)
+    :param success_tolerance: success when the tip is within this height of the goal depth (m)
+    :param success_radius: ... and within this distance of the hole axis (m)
+    :param reward_unit: length unit of the reward distance (m); 0.01 = cm
+    :param workspace_half_width: half-width of the workspace box around the nominal hole, x and y (m)
+    :param workspace_height: top of the workspace above the nominal top surface (m)
+    :param workspace_depth: bottom of the workspace below the nominal top surface (m)
+    :param max_tilt: largest tilt of the peg from vertical before a safety stop (rad)
+    """
+
+    hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
+    start_height: float = 0.03
+    start_xy_range: float = 0.03
+    start_yaw_range: float = math.radians(10.0)
+    goal_depth: float = 0.02
+    success_tolerance: float = 0.002
+    success_radius: float = 0.003
+    reward_unit: float = 0.01
+    workspace_half_width: float = 0.06
+    workspace_height: float = 0.06
+    workspace_depth: float = 0.04
+    max_tilt: float = math.radians(20.0)
+
+    # --- spaces and observation ------------------------------------------------------------------------------
+    @staticmethod
+    def observation_space() -> spaces.Box:
+        return spaces.Box(-_OBS_BOUND, _OBS_BOUND, dtype=np.float32)
+
+    @staticmethod
+    def observation(state: ToolState, nominal: HolePose) -> np.ndarray:
+        """The agent's observation: the tool state in the nominal hole frame (see the module table)."""
+        inv = yaw_quat(-nominal.yaw)
+        q_rel = quat_mul(inv, state.quaternion)
+        obs = np.concatenate(
+            [
+                quat_rotate(inv, state.position - nominal.position) * 100.0,
+                np.degrees(quat_to_rotvec(q_rel)),
+                quat_rotate(inv, state.linear_velocity) * 100.0,
+                np.degrees(quat_rotate(inv, state.angular_velocity)),
+                quat_rotate(inv, state.force),
+                quat_rotate(inv, state.torque) * 100.0,
+            ]
+        )
+        return np.clip(np.nan_to_num(obs), -_OBS_BOUND, _OBS_BOUND).astype(np.float32)
+
+    # --- reset ---------------------------------------------------------------------------------------------------
+    def sample_hole_pose(self, rng: np.random.Generator, nominal: HolePose) -> HolePose:
+        """True hole pose: the nominal plus Gaussian noise on x, y and yaw."""
+        sx, sy, syaw = self.hole_noise_std
+        noise = rng.normal(0.0, 1.0, 3) * (sx, sy, syaw)
+        offset = quat_rotate(yaw_quat(nominal.yaw), np.array([noise[0], noise[1], 0.0]))
+        return HolePose(nominal.position + offset, nominal.yaw + float(noise[2]))
+
+    def sample_start_pose(self, rng: np.random.Generator, nominal: HolePose) -> tuple[np.ndarray, np.ndarray]:
+        """Tool pose (position m, quaternion) at reset, relative to the nominal hole."""
+        xy = rng.uniform(-self.start_xy_range, self.start_xy_range, 2)
+        yaw = rng.uniform(-self.start_yaw_range, self.start_yaw_range)
+        rel = np.array([xy[0], xy[1], self.start_height])
+        return nominal.position + quat_rotate(yaw_quat(nominal.yaw), rel), yaw_quat(nominal.yaw + yaw)
+
+    def workspace(self, nominal: HolePose) -> Workspace:
+        h = self.workspace_half_width
+        low = nominal.position + np.array([-h, -h, -self.workspace_depth])
+        high = nominal.position + np.array([h, h, self.workspace_height])
+        return Workspace(low, high, self.max_tilt)
+
+    # --- reward and success ------------------------------------------------------------------------------------
+    def goal_position(self, hole: HolePose) -> np.ndarray:
+        return hole.position - np.array([0.0, 0.0, self.goal_depth])
+
+    def distance(self, state: ToolState, hole: HolePose) -> float:
+        """Distance from the tip to the goal, in ``reward_unit``."""
+        return float(np.linalg.norm(state.position - self.goal_position(hole))) / self.reward_unit
+
+    def reward(self, state: ToolState, hole: HolePose) -> float:
+        return float(10.0 ** (3.0 - self.distance(state, hole)))
+
+    def is_success(self, state: ToolState, hole: HolePose) -> bool:
+        """The tip is within ``success_tolerance`` of the goal depth and ``success_radius`` of the hole axis."""
+        d = state.position - hole.position
+        depth = -float(d[2])
+        return depth >= self.goal_depth - self.success_tolerance and math.hypot(d[0], d[1]) <= self.success_radius
