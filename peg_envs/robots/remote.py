@@ -27,13 +27,14 @@ Request (client to server)
     stop           ``{}``                                         ``{"state": S}``
     move_to        ``{"position": [x, y, z],                      ``{"state": S}``
                    "quaternion": [w, x, y, z]}``
+    tare           ``{}``                                         ``{"state": S}``
     reset_fault    ``{}``                                         ``{"state": S}``
     configure      ``{...}`` keyword arguments                    ``{"state": S}``
     ============== ============================================== ==============================
 
-    ``reset_fault`` and ``configure`` are forwarded to the served robot's methods of the same name
-    (a :class:`~peg_envs.robots.safety.SafetyRobot` has ``reset_fault``; the MuJoCo digital twin has
-    ``configure``, which sets its true hole pose); a robot without them answers ``unsupported``.
+    ``tare``, ``reset_fault`` and ``configure`` are forwarded to the served robot's optional methods of the
+    same name (zero the F/T sensor; clear a latched :class:`~peg_envs.robots.safety.SafetyRobot` fault; set
+    the MuJoCo digital twin's true hole pose); a robot without the method answers ``unsupported``.
 
 Reply (server to client)
     ``{"v": 1, "id": <int or null>, "ok": true, "result": {...}}`` or
@@ -278,6 +279,10 @@ class RemoteRobot(Robot):
             "quaternion": np.asarray(quaternion, dtype=float).tolist(),
         }
         return self._state("move_to", args, timeout=self.move_timeout)
+
+    def tare(self) -> ToolState:
+        """Zero the served robot's F/T sensor (at rest, free of contact)."""
+        return self._state("tare")
 
     def reset_fault(self) -> ToolState:
         """Clear a latched fault of the served robot (a safety layer on the server side)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -137,6 +138,23 @@ class SafetyRobot(Robot):
         except RobotFault as error:
             raise self._trip(f"robot fault: {error}") from error
         return self._checked(state)
+
+    def tare(self) -> ToolState:
+        """Zero the wrapped robot's F/T sensor if it has one (allowed while faulted: it does not move)."""
+        tare = getattr(self.robot, "tare", None)
+        if tare is not None:
+            tare()
+        self._last = self.robot.read_state()
+        return self._last
+
+    def configure(self, **kwargs: Any) -> ToolState:
+        """Forward to the wrapped robot's ``configure`` (a digital twin's hole pose); refused while faulted."""
+        self._refuse_if_faulted()
+        configure = getattr(self.robot, "configure", None)
+        if configure is None:
+            raise NotImplementedError(f"{type(self.robot).__name__} has no configure()")
+        self._last = configure(**kwargs)
+        return self._last
 
     def reset_fault(self) -> ToolState:
         """Clear the latched fault (an explicit decision of the operator or the calling code) and return the state."""

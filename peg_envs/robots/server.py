@@ -121,6 +121,7 @@ class RobotServer:
             "command_twist": self._command_twist,
             "stop": lambda args: self._result(self.robot.stop()),
             "move_to": self._move_to,
+            "tare": lambda args: self._forward("tare", {}),
             "reset_fault": lambda args: self._forward("reset_fault", {}),
             "configure": lambda args: self._forward("configure", args),
         }
@@ -168,6 +169,8 @@ class RobotServer:
             raise ProtocolError("unsupported", f"{type(self.robot).__name__} has no '{name}'")
         try:
             state = method(**args)
+        except NotImplementedError as error:
+            raise ProtocolError("unsupported", str(error)) from None
         except (TypeError, ValueError) as error:
             raise ProtocolError("out_of_range", f"{name}: {error}") from None
         return self._result(state if isinstance(state, ToolState) else self.robot.read_state())
