@@ -14,8 +14,9 @@ Exit conditions, tested after every control period in this order:
 * ``"timeout"``: the primitive has run for its time-out;
 * ``"no_motion"``: the commanded twist is zero (nothing is run).
 
-The last control period is shortened in speed so that a free motion ends at the travel limit rather than
-up to one period past it.
+Near the travel limit the commanded speed falls to ``remaining / (approach_periods * control_period)``,
+so that a free motion comes to rest at the limit (within ``travel_tolerance`` of it) instead of coasting
+past it on the impedance's momentum: free translations move 25 mm and free rotations 4 degrees, exactly.
 """
 
 from __future__ import annotations
@@ -83,14 +84,18 @@ class PrimitiveController:
     :param workspace: where the tool must stay (``None``: anywhere)
     :param safety_force: external force that stops any primitive (N), far above the 5 N f_lim bound
     :param safety_torque: external torque that stops any primitive (N m)
+    :param approach_periods: time constant, in control periods, of the slow-down before the travel limit
+    :param travel_tolerance: fraction of the travel limit short of it that counts as reaching it
     """
 
     def __init__(self, robot: Robot, workspace: Workspace | None = None, safety_force: float = 30.0,
-                 safety_torque: float = 3.0) -> None:
+                 safety_torque: float = 3.0, approach_periods: float = 2.0, travel_tolerance: float = 1e-3) -> None:
         self.robot = robot
         self.workspace = workspace
         self.safety_force = safety_force
         self.safety_torque = safety_torque
+        self.approach_periods = approach_periods
+        self.travel_tolerance = travel_tolerance
 
     def run(self, primitive: Primitive) -> PrimitiveResult:
         robot = self.robot
@@ -104,7 +109,8 @@ class PrimitiveController:
         unit = motion / speed
         # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
         limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim
-        step_travel = speed * robot.control_period
+        approach = speed * robot.control_period * self.approach_periods
+        done_at = primitive.travel_limit * (1.0 - self.travel_tolerance)
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
         safety_f2, safety_t2 = self.safety_force**2, self.safety_torque**2
         workspace = self.workspace
@@ -113,7 +119,7 @@ class PrimitiveController:
         try:
             while True:
                 remaining = primitive.travel_limit - travel
-                cmd = twist if remaining >= step_travel else twist * max(remaining / step_travel, 0.0)
+                cmd = twist if remaining >= approach else twist * max(remaining / approach, 0.0)
                 state = robot.command_twist(cmd)
                 steps += 1
                 f, tau = state.force, state.torque
@@ -133,7 +139,7 @@ class PrimitiveController:
                 else:
                     d = state.position - p0
                     travel = math.sqrt(d @ d)
-                if travel >= primitive.travel_limit - 1e-3 * step_travel:
+                if travel >= done_at:
                     reason = "travel"
                     break
                 if state.time - t0 >= primitive.timeout:

@@ -21,7 +21,7 @@ from peg_envs.primitives import (
 from peg_envs.task import HolePose, PegTask
 
 ROUND_HOLE_SIZE = 25.36e-3  # m, the paper's round hole
-ROUND_CLEARANCE = 0.3e-3  # m, the tightest that MuJoCo holds stably here (docs/peg_envs.md)
+ROUND_CLEARANCE = 0.1e-3  # m: below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
 
 
 class PegInHoleEnv(gym.Env):
@@ -71,7 +71,7 @@ class PegInHoleEnv(gym.Env):
 
     :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
     :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size
-    :param clearance: hole size minus peg size (m); ``None``: the paper's (round: 0.3 mm, see the docs)
+    :param clearance: hole size minus peg size (m); ``None``: the paper's (round: 0.1 mm, see the docs)
     :param max_primitives: primitives per episode before truncation (the paper's H is 10 or 20)
     :param hole_position: nominal position of the hole's top-surface centre (m)
     :param hole_yaw: nominal yaw of the hole (rad)

@@ -108,6 +108,8 @@ class MujocoRobot(Robot):
     :param filter_cutoff: cut-off frequency of a first-order low-pass filter on the wrench (Hz), applied once per
         control period; ``None`` for no filter
     :param max_penetration: contact penetration beyond which the simulation counts as unstable (m)
+    :param stop_periods: control periods :meth:`stop` lets the tool settle (at critical damping, 4 periods of
+        25 ms leave about 1 % of the motion at the stop)
     :param seed: seed of the sensor noise
     """
 
@@ -133,6 +135,7 @@ class MujocoRobot(Robot):
         torque_noise: float = 0.0,
         filter_cutoff: float | None = None,
         max_penetration: float = 0.002,
+        stop_periods: int = 4,
         seed: int | None = None,
     ) -> None:
         n_sub = round(control_period / timestep)
@@ -146,6 +149,7 @@ class MujocoRobot(Robot):
         self.torque_noise = torque_noise
         self.filter_cutoff = filter_cutoff
         self.max_penetration = max_penetration
+        self.stop_periods = stop_periods
         self._n_sub = n_sub
         total_mass = driver_mass + peg_mass
         damping = 2.0 * damping_ratio * math.sqrt(stiffness * total_mass)
@@ -198,14 +202,18 @@ class MujocoRobot(Robot):
         return self._state()
 
     def stop(self) -> ToolState:
-        """Zero the twist and re-anchor the set-point at the measured pose, so no contact preload remains."""
+        """Zero the twist, re-anchor the set-point at the measured pose (so no contact preload remains) and let
+        the tool settle for ``stop_periods`` control periods."""
         d = self.data
         d.ctrl[:] = 0.0
         d.act[:] = d.qpos[:6]
-        if self.fault is None:
+        if self.fault is None:  # a faulted simulation is left as it is: stop must always be safe to call
             t0 = d.time
-            mujoco.mj_step(self.model, d, self._n_sub)
-            self._check_fault(t0)
+            mujoco.mj_step(self.model, d, self._n_sub * self.stop_periods)
+            try:
+                self._check_fault(t0)
+            except RobotFault:
+                pass
         return self.read_state()
 
     def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
@@ -253,9 +261,12 @@ class MujocoRobot(Robot):
         return ToolState(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0], world[1], d.time)
 
     def _check_fault(self, t0: float) -> None:
+        """Raise :class:`RobotFault` if the last steps left the simulation unstable; later commands raise too."""
         d = self.data
         # on a non-finite or huge state MuJoCo resets the data itself, which rewinds the clock
         if d.time <= t0:
             self.fault = "simulation unstable: non-finite or huge state (MuJoCo reset it)"
         elif d.ncon and d.contact.dist[: d.ncon].min() < -self.max_penetration:
             self.fault = f"simulation unstable: contact penetration beyond {self.max_penetration * 1e3:.1f} mm"
+        if self.fault is not None:
+            raise RobotFault(self.fault)
