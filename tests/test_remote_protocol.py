@@ -62,6 +62,8 @@ def test_round_trip_matches_local_robot(served):
     with RemoteRobot(server.address, token=TOKEN) as remote:
         assert remote.control_period == robot.control_period
         assert remote.watchdog == 0.1
+        assert remote.extensions == {"configure"}  # the kinematic robot has no tare and no fault latch
+        assert remote.tare().time == 0.0  # without a sensor to zero, tare only reads the state
         for _ in range(20):
             state = remote.command_twist(TWIST)
             expected = reference.command_twist(TWIST)

@@ -21,7 +21,7 @@ Request (client to server)
     op             args                                           result
     ============== ============================================== ==============================
     hello          ``{}``                                         ``{"protocol", "control_period",
-                                                                  "watchdog", "robot"}``
+                                                                  "watchdog", "robot", "extensions"}``
     read_state     ``{}``                                         ``{"state": S}``
     command_twist  ``{"twist": [vx, vy, vz, wx, wy, wz]}``        ``{"state": S}``
     stop           ``{}``                                         ``{"state": S}``
@@ -34,7 +34,8 @@ Request (client to server)
 
     ``tare``, ``reset_fault`` and ``configure`` are forwarded to the served robot's optional methods of the
     same name (zero the F/T sensor; clear a latched :class:`~peg_envs.robots.safety.SafetyRobot` fault; set
-    the MuJoCo digital twin's true hole pose); a robot without the method answers ``unsupported``.
+    the MuJoCo digital twin's true hole pose); ``hello`` lists those the robot has in ``extensions``, and a
+    robot without the method answers ``unsupported``.
 
 Reply (server to client)
     ``{"v": 1, "id": <int or null>, "ok": true, "result": {...}}`` or
@@ -226,6 +227,8 @@ class RemoteRobot(Robot):
         #: the server's watchdog period (s): leave no longer gap between commands while moving
         self.watchdog = float(hello["watchdog"])
         self.server_robot = str(hello.get("robot", ""))
+        #: optional methods (tare, reset_fault, configure) the served robot has
+        self.extensions = frozenset(hello.get("extensions", ()))
 
     @property
     def _where(self) -> str:
@@ -281,8 +284,8 @@ class RemoteRobot(Robot):
         return self._state("move_to", args, timeout=self.move_timeout)
 
     def tare(self) -> ToolState:
-        """Zero the served robot's F/T sensor (at rest, free of contact)."""
-        return self._state("tare")
+        """Zero the served robot's F/T sensor (at rest, free of contact); only reads the state if it has none."""
+        return self._state("tare" if "tare" in self.extensions else "read_state")
 
     def reset_fault(self) -> ToolState:
         """Clear a latched fault of the served robot (a safety layer on the server side)."""

@@ -43,6 +43,8 @@ logger = logging.getLogger("peg_envs.robots.server")
 #: robots ``--robot`` knows by name; anything else is a ``module:factory`` spec
 BUILTIN_ROBOTS = {"mujoco": "peg_envs.robots.twin:make_twin"}
 _HEADER_SIZE = 4
+#: optional Robot methods the protocol forwards when the served robot has them
+_EXTENSIONS = ("tare", "reset_fault", "configure")
 
 
 def _vector(args: dict[str, Any], name: str, size: int) -> np.ndarray:
@@ -121,9 +123,7 @@ class RobotServer:
             "command_twist": self._command_twist,
             "stop": lambda args: self._result(self.robot.stop()),
             "move_to": self._move_to,
-            "tare": lambda args: self._forward("tare", {}),
-            "reset_fault": lambda args: self._forward("reset_fault", {}),
-            "configure": lambda args: self._forward("configure", args),
+            **{name: (lambda args, name=name: self._forward(name, args)) for name in _EXTENSIONS},
         }
 
     @property
@@ -144,6 +144,7 @@ class RobotServer:
             "control_period": float(self.robot.control_period),
             "watchdog": self.watchdog,
             "robot": type(self.robot).__name__,
+            "extensions": [name for name in _EXTENSIONS if callable(getattr(self.robot, name, None))],
         }
 
     def _command_twist(self, args: dict[str, Any]) -> dict[str, Any]:
