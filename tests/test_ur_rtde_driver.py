@@ -111,7 +111,7 @@ def test_protective_stop_and_refusal_raise_robot_fault():
 
 
 def test_move_to_moves_linearly_then_tares():
-    robot, control, _ = make(move_speed=0.02, move_acceleration=0.1, tcp_offset=[0, 0, 0.15, 0, 0, 0])
+    robot, control, _ = make(move_speed=0.02, move_acceleration=0.1, tcp_offset=[0, 0, 0.15, 0, 0, 0], tare_on_move=True)
     robot.move_to(np.array([0.4, -0.1, 0.25]), np.array([1.0, 0.0, 0.0, 0.0]))
     names = [name for name, _ in control.calls]
     assert names == ["setTcp", "speedStop", "moveL", "zeroFtSensor"]

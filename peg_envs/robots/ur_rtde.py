@@ -41,8 +41,8 @@ class URRobot(Robot):
         (half a turn about x) maps a TCP pointing down to the sim's upright peg frame
     :param force_sign: +1 if ``getActualTCPForce`` reports the force acting ON the tool, -1 if it reports the force
         the tool exerts; check on your arm by pushing the tool up by hand: the reported ``force[2]`` must rise
-    :param tare_on_move: zero the F/T sensor (``zeroFtSensor``) after every :meth:`move_to`, at rest and free of
-        contact, as the simulation tares at reset
+    :param tare_on_move: also zero the F/T sensor (``zeroFtSensor``) after every :meth:`move_to`; off by default
+        because :class:`~peg_envs.real.PegRealEnv` calls :meth:`tare` itself at the start pose
     :param control: an ``rtde_control.RTDEControlInterface`` (or a stand-in with the same methods, for tests);
         None connects to ``host``
     :param receive: an ``rtde_receive.RTDEReceiveInterface`` (or a stand-in); None connects to ``host``
@@ -59,7 +59,7 @@ class URRobot(Robot):
         tcp_offset: Sequence[float] | None = None,
         tool_quaternion: Sequence[float] = (0.0, 1.0, 0.0, 0.0),
         force_sign: float = 1.0,
-        tare_on_move: bool = True,
+        tare_on_move: bool = False,
         control: Any = None,
         receive: Any = None,
     ) -> None:
