@@ -46,13 +46,19 @@ class Workspace:
     high: np.ndarray
     max_tilt: float = math.radians(20.0)
 
+    def __post_init__(self) -> None:
+        # plain floats: the check runs every control period and numpy's per-call overhead dominates it
+        object.__setattr__(self, "_bounds", tuple(float(v) for v in (*self.low, *self.high)))
+        object.__setattr__(self, "_min_cos_tilt", math.cos(self.max_tilt))
+
     def violation(self, state: ToolState) -> str | None:
-        p = state.position
-        if (p < self.low).any() or (p > self.high).any():
-            return f"tool left the workspace at {np.round(p * 1e3, 1)} mm"
-        x, y = state.quaternion[1], state.quaternion[2]
+        x, y, z = state.position.tolist()
+        x0, y0, z0, x1, y1, z1 = self._bounds
+        if not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1):
+            return f"tool left the workspace at {np.round(state.position * 1e3, 1)} mm"
+        _, qx, qy, _ = state.quaternion.tolist()
         # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
-        if 1.0 - 2.0 * (x * x + y * y) < math.cos(self.max_tilt):
+        if 1.0 - 2.0 * (qx * qx + qy * qy) < self._min_cos_tilt:
             return "tool tilted beyond the workspace limit"
         return None
 
@@ -106,12 +112,14 @@ class PrimitiveController:
         start = robot.read_state()
         if speed == 0.0:
             return PrimitiveResult("no_motion", 0.0, 0.0, 0, start)
-        unit = motion / speed
+        ux, uy, uz = (motion / speed).tolist()
         # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
         limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim
         approach = speed * robot.control_period * self.approach_periods
         done_at = primitive.travel_limit * (1.0 - self.travel_tolerance)
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
+        x0, y0, z0 = p0.tolist()
+        timeout = primitive.timeout
         safety_f2, safety_t2 = self.safety_force**2, self.safety_torque**2
         workspace = self.workspace
         travel, steps, reason, detail = 0.0, 0, "timeout", ""
@@ -122,8 +130,9 @@ class PrimitiveController:
                 cmd = twist if remaining >= approach else twist * max(remaining / approach, 0.0)
                 state = robot.command_twist(cmd)
                 steps += 1
-                f, tau = state.force, state.torque
-                if f @ f > safety_f2 or tau @ tau > safety_t2:
+                fx, fy, fz = state.force.tolist()
+                tx, ty, tz = state.torque.tolist()
+                if fx * fx + fy * fy + fz * fz > safety_f2 or tx * tx + ty * ty + tz * tz > safety_t2:
                     reason, detail = "safety", f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
                     break
                 if workspace is not None:
@@ -131,18 +140,21 @@ class PrimitiveController:
                     if detail:
                         reason = "safety"
                         break
-                if abs(unit @ (tau if rotation else f)) > limit:
-                    reason = "force"
-                    break
                 if rotation:
+                    if abs(ux * tx + uy * ty + uz * tz) > limit:
+                        reason = "force"
+                        break
                     travel = quat_angle(quat_mul(q0_inv, state.quaternion))
                 else:
-                    d = state.position - p0
-                    travel = math.sqrt(d @ d)
+                    if abs(ux * fx + uy * fy + uz * fz) > limit:
+                        reason = "force"
+                        break
+                    px, py, pz = state.position.tolist()
+                    travel = math.sqrt((px - x0) ** 2 + (py - y0) ** 2 + (pz - z0) ** 2)
                 if travel >= done_at:
                     reason = "travel"
                     break
-                if state.time - t0 >= primitive.timeout:
+                if state.time - t0 >= timeout:
                     reason = "timeout"
                     break
             state = robot.stop()

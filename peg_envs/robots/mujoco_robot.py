@@ -90,7 +90,9 @@ class MujocoRobot(Robot):
 
     :param shape: the peg-hole pair
     :param timestep: physics time step (s); contacts stay stable up to about half ``solref[0]``
-    :param control_period: seconds one :meth:`command_twist` holds its twist; a multiple of ``timestep``
+    :param control_period: seconds one :meth:`command_twist` holds its twist, a multiple of ``timestep``; the
+        controller tests its exits once per period, so at 0.5 cm/s and 2000 N/m a force limit is overshot by
+        up to 0.3 N
     :param hole_depth: depth of the hole (m)
     :param peg_length: length of the peg (m)
     :param peg_mass: mass of the peg, seen by the F/T sensor (kg)
@@ -109,7 +111,7 @@ class MujocoRobot(Robot):
         control period; ``None`` for no filter
     :param max_penetration: contact penetration beyond which the simulation counts as unstable (m)
     :param stop_periods: control periods :meth:`stop` lets the tool settle (at critical damping, 4 periods of
-        25 ms leave about 1 % of the motion at the stop)
+        30 ms leave well under 1 % of the motion at the stop)
     :param seed: seed of the sensor noise
     """
 
@@ -118,7 +120,7 @@ class MujocoRobot(Robot):
         shape: PegShape,
         *,
         timestep: float = 0.005,
-        control_period: float = 0.025,
+        control_period: float = 0.03,
         hole_depth: float = 0.02,
         peg_length: float = 0.05,
         peg_mass: float = 0.1,
@@ -161,7 +163,8 @@ class MujocoRobot(Robot):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._hole_body = self.model.body("hole").id
-        self._tip_site = self.model.site("tip").id
+        self._ctrl = self.data.ctrl  # views into the MjData buffers, which live as long as the data
+        self._tip_xmat_flat = self.data.site_xmat[self.model.site("tip").id]  # a view, updated in place
         self._noise_std = np.array([force_noise] * 3 + [torque_noise] * 3)
         self._rng = np.random.default_rng(seed)
         self._alpha = 1.0 if filter_cutoff is None else 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * control_period)
@@ -189,13 +192,10 @@ class MujocoRobot(Robot):
         if self.fault is not None:
             raise RobotFault(self.fault)
         d = self.data
-        ctrl = d.ctrl
-        ctrl[0], ctrl[1], ctrl[2] = twist[0], twist[1], twist[2]
-        if twist[3] or twist[4] or twist[5]:
-            ctrl[3:6] = self._hinge_rates(twist[3], twist[4], twist[5])
-        else:
-            ctrl[3:6] = 0.0
-        ctrl[6:] = ctrl[:6]
+        vx, vy, vz, wx, wy, wz = twist.tolist()
+        ry, rp, rr = self._hinge_rates(wx, wy, wz) if (wx or wy or wz) else (0.0, 0.0, 0.0)
+        # the integrators take the rates, the feed-forward motors the same rates (their gear is kv)
+        self._ctrl[:] = (vx, vy, vz, ry, rp, rr, vx, vy, vz, ry, rp, rr)
         t0 = d.time
         mujoco.mj_step(self.model, d, self._n_sub)
         self._check_fault(t0)
@@ -239,8 +239,8 @@ class MujocoRobot(Robot):
     # --- internals ---------------------------------------------------------------------------------------------
     def _hinge_rates(self, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
         """Rates of the (yaw, pitch, roll) hinges that give the world-frame angular velocity (wx, wy, wz)."""
-        q = self.data.qpos
-        cy, sy, cp, sp = math.cos(q[3]), math.sin(q[3]), math.cos(q[4]), math.sin(q[4])
+        yaw, pitch = self.data.qpos[3:5].tolist()
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
         # inverse of w = yaw_rate z + pitch_rate Rz(yaw) y + roll_rate Rz(yaw) Ry(pitch) x
         roll_rate = (cy * wx + sy * wy) / cp
         return wz + sp * roll_rate, -sy * wx + cy * wy, roll_rate
@@ -257,7 +257,15 @@ class MujocoRobot(Robot):
         if self.filter_cutoff is not None:
             self._filtered += self._alpha * (local - self._filtered)
             local = self._filtered.copy()
-        world = local.reshape(2, 3) @ d.site_xmat[self._tip_site].reshape(3, 3).T
+        # rotate to the base frame in plain floats: numpy's matmul costs more than the arithmetic at 3 x 3
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._tip_xmat_flat.tolist()
+        fx, fy, fz, tx, ty, tz = local.tolist()
+        world = np.array(
+            [
+                [r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz],
+                [r00 * tx + r01 * ty + r02 * tz, r10 * tx + r11 * ty + r12 * tz, r20 * tx + r21 * ty + r22 * tz],
+            ]
+        )
         return ToolState(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0], world[1], d.time)
 
     def _check_fault(self, t0: float) -> None:
