@@ -214,7 +214,8 @@ def test_bad_actions():
 
 
 @pytest.mark.parametrize("break_it", ["nan", "penetration"])
-def test_unstable_simulation_ends_the_episode_and_reset_recovers(break_it):
+def test_unstable_simulation_ends_the_episode_and_reset_recovers(break_it, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory
     env = gym.make("PegSquare-v0", **ALIGNED).unwrapped
     env.reset(seed=0)
     if break_it == "nan":

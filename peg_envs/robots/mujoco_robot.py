@@ -231,10 +231,14 @@ class MujocoRobot(Robot):
         self._check_fault(t0)
         return self.read_state()
 
-    def tare(self) -> None:
-        """Zero the F/T sensor at the current (resting, contact-free) reading, as done before each episode."""
+    def tare(self) -> ToolState:
+        """Zero the F/T sensor at the current (resting, contact-free) reading, as done before each episode.
+
+        An optional, duck-typed Robot method (``real.py`` and the safety wrapper look it up with ``getattr``).
+        """
         self._tare = self.data.sensordata[13:19].copy()
         self._filtered = np.zeros(6)
+        return self.read_state()
 
     # --- internals ---------------------------------------------------------------------------------------------
     def _hinge_rates(self, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
