@@ -160,6 +160,15 @@ def test_aligned_insertion_reaches_the_bottom_and_succeeds():
     assert reward > 900.0
 
 
+def test_insertion_with_the_yaw_off_by_four_degrees_jams():
+    env = gym.make("PegSquare-v0", start_height=0.004, **ALIGNED).unwrapped
+    env.reset(seed=0)
+    env.step(rotation([0.0, 0.0, 1.0]))  # 4 degrees, beyond the 1.4 mm clearance's ~1.6 degrees
+    _, _, terminated, _, info = env.step(insertion(5.0))
+    assert info["exit_reason"] == "force" and not info["is_success"] and not terminated
+    assert info["travel"] < 0.006
+
+
 def test_insertion_onto_the_surface_stops_and_fails():
     env = gym.make("PegSquare-v0", start_height=0.004, start_xy_range=0.0, hole_noise_std=(0.0, 0.0, 0.0),
                    start_yaw_range=0.0).unwrapped
