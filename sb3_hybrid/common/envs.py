@@ -1,0 +1,203 @@
+"""Tiny hybrid-action environments with a known optimal return, for tests and quick checks.
+
+All take ``(k, x)`` actions from ``Tuple((Discrete(K), Box(-1, 1, (P,))))`` and declare their parameter
+layout through ``action_parameter_sizes``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_hybrid.common.spaces import check_hybrid_action, hybrid_action_layout
+
+
+class HybridBanditEnv(gym.Env):
+    """One-step contextual bandit: pick the right discrete action AND the right parameters.
+
+    ====================  ==============================================================================
+    Observation           ``[one-hot(c) (3), t]``: the rewarding action c and a target t in [-1, 1]
+    Action                ``Tuple(Discrete(3), Box(-1, 1, (3,)))``, layout ``(1, 2, 0)``
+    Reward                k != c: 0. k == c: action 0 gives ``1 - |x_0 - t|``, action 1
+                          ``1 - (|x_1 - t| + |x_2 + t|) / 2``, action 2 (no parameters) gives 1
+    Termination           after the single step
+    Optimal return        1.0 (a uniformly random policy averages about 0.22)
+    ====================  ==============================================================================
+
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    action_parameter_sizes = (1, 2, 0)
+    optimal_return = 1.0
+
+    def __init__(self, render_mode: str | None = None):
+        self.render_mode = render_mode
+        self.observation_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self.action_space = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)))
+        self._layout = hybrid_action_layout(self.action_space, self.action_parameter_sizes)
+        self._choice, self._target = 0, 0.0
+
+    def _observation(self) -> np.ndarray:
+        obs = np.zeros(4, dtype=np.float32)
+        obs[self._choice] = 1.0
+        obs[3] = self._target
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._choice = int(self.np_random.integers(3))
+        self._target = float(self.np_random.uniform(-1.0, 1.0))
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        k, x = check_hybrid_action(action, self._layout)
+        t = self._target
+        if k != self._choice:
+            reward = 0.0
+        elif k == 0:
+            reward = 1.0 - abs(float(x[0]) - t)
+        elif k == 1:
+            reward = 1.0 - (abs(float(x[1]) - t) + abs(float(x[2]) + t)) / 2.0
+        else:
+            reward = 1.0
+        return self._observation(), reward, True, False, {"is_success": reward > 0.9}
+
+
+class HybridReachEnv(gym.Env):
+    """Multi-step reach task where only bootstrapping connects the moves to the final reward.
+
+    A point starts at p uniform in [-1, 1] and must be moved to within ``tolerance`` of 0, then the agent
+    must choose "finish". Moves earn nothing; the reward comes only from the final step.
+
+    ====================  ==============================================================================
+    Observation           ``[p]`` (or ``{"position": [p], "steps_left": [n / max_steps]}`` with
+                          ``dict_observation=True``)
+    Action                ``Tuple(Discrete(2), Box(-1, 1, (1,)))``, layout ``(1, 0)``:
+                          0 = move by ``step_size * x_0``; 1 = finish (no parameters)
+    Reward                finish within tolerance: 1; otherwise 0
+    Termination           on finish; truncation after ``max_steps`` steps
+    Optimal return        1.0 from every start (at most two moves of 0.5 then finish); a random
+                          policy averages under 0.15
+    ====================  ==============================================================================
+
+    :param max_steps: steps before truncation
+    :param step_size: largest move per step
+    :param tolerance: distance to 0 at which "finish" pays
+    :param dict_observation: give a Dict observation (for ``MultiInputPolicy`` tests)
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    action_parameter_sizes = (1, 0)
+    optimal_return = 1.0
+
+    def __init__(
+        self,
+        max_steps: int = 8,
+        step_size: float = 0.5,
+        tolerance: float = 0.15,
+        dict_observation: bool = False,
+        render_mode: str | None = None,
+    ):
+        self.max_steps = max_steps
+        self.step_size = step_size
+        self.tolerance = tolerance
+        self.dict_observation = dict_observation
+        self.render_mode = render_mode
+        position_space = spaces.Box(-2.0, 2.0, (1,), dtype=np.float32)
+        if dict_observation:
+            self.observation_space: spaces.Space = spaces.Dict(
+                {"position": position_space, "steps_left": spaces.Box(0.0, 1.0, (1,), dtype=np.float32)}
+            )
+        else:
+            self.observation_space = position_space
+        self.action_space = spaces.Tuple((spaces.Discrete(2), spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)))
+        self._layout = hybrid_action_layout(self.action_space, self.action_parameter_sizes)
+        self._position, self._steps = 0.0, 0
+
+    def _observation(self) -> np.ndarray | dict[str, np.ndarray]:
+        position = np.array([self._position], dtype=np.float32)
+        if not self.dict_observation:
+            return position
+        steps_left = np.array([(self.max_steps - self._steps) / self.max_steps], dtype=np.float32)
+        return {"position": position, "steps_left": steps_left}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._position = float(self.np_random.uniform(-1.0, 1.0))
+        self._steps = 0
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        k, x = check_hybrid_action(action, self._layout)
+        self._steps += 1
+        reward, terminated = 0.0, False
+        if k == 0:
+            self._position = float(np.clip(self._position + self.step_size * float(x[0]), -2.0, 2.0))
+        else:
+            terminated = True
+            reward = 1.0 if abs(self._position) < self.tolerance else 0.0
+        truncated = not terminated and self._steps >= self.max_steps
+        return self._observation(), reward, terminated, truncated, {"is_success": reward > 0}
+
+
+class HybridGoalReachEnv(gym.Env):
+    """Goal-conditioned reach (for HER): move a point to a random goal; Dict observation with goals.
+
+    ====================  ==============================================================================
+    Observation           ``{"observation": [p], "achieved_goal": [p], "desired_goal": [g]}``
+    Action                ``Tuple(Discrete(2), Box(-1, 1, (1,)))``, layout ``(1, 0)``:
+                          0 = move by ``step_size * x_0``; 1 = stay (no parameters)
+    Reward                0 when |p - g| < tolerance, else -1 (``compute_reward`` for relabelling)
+    Termination           when the goal is reached; truncation after ``max_steps``
+    ====================  ==============================================================================
+
+    :param max_steps: steps before truncation
+    :param step_size: largest move per step
+    :param tolerance: distance at which the goal counts as reached
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    action_parameter_sizes = (1, 0)
+
+    def __init__(self, max_steps: int = 8, step_size: float = 0.5, tolerance: float = 0.15, render_mode: str | None = None):
+        self.max_steps = max_steps
+        self.step_size = step_size
+        self.tolerance = tolerance
+        self.render_mode = render_mode
+        box = spaces.Box(-2.0, 2.0, (1,), dtype=np.float32)
+        self.observation_space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.action_space = spaces.Tuple((spaces.Discrete(2), spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)))
+        self._layout = hybrid_action_layout(self.action_space, self.action_parameter_sizes)
+        self._position, self._goal, self._steps = 0.0, 0.0, 0
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        position = np.array([self._position], dtype=np.float32)
+        return {"observation": position, "achieved_goal": position.copy(), "desired_goal": np.array([self._goal], np.float32)}
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        distance = np.abs(np.asarray(achieved_goal) - np.asarray(desired_goal)).sum(axis=-1)
+        return -(distance >= self.tolerance).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._position = float(self.np_random.uniform(-1.0, 1.0))
+        self._goal = float(self.np_random.uniform(-1.0, 1.0))
+        self._steps = 0
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        k, x = check_hybrid_action(action, self._layout)
+        self._steps += 1
+        if k == 0:
+            self._position = float(np.clip(self._position + self.step_size * float(x[0]), -2.0, 2.0))
+        obs = self._observation()
+        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None))
+        terminated = reward == 0.0
+        truncated = not terminated and self._steps >= self.max_steps
+        return obs, reward, terminated, truncated, {"is_success": terminated}

@@ -1,0 +1,495 @@
+"""Twin-Smoothed Multi-Pass DQN and its MP-DQN / P-DQN configurations."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, polyak_update, update_learning_rate
+from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+from torch.nn import functional as F
+
+from sb3_hybrid.common.buffers import (
+    HybridDictReplayBuffer,
+    HybridNStepReplayBuffer,
+    HybridReplayBuffer,
+    encode_buffer_actions,
+    hybrid_buffer_class,
+    split_buffer_actions,
+)
+from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor
+from sb3_hybrid.common.spaces import (
+    LAYOUT_ATTRIBUTE,
+    HybridActionLayout,
+    HybridActionSpaceError,
+    declared_parameter_sizes,
+    hybrid_action_layout,
+)
+from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
+
+SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
+
+HybridAction = tuple[int, np.ndarray]
+
+#: algorithm arguments that configure the policy; they must not also be given in ``policy_kwargs``
+_POLICY_ARGUMENTS = ("n_critics", "multi_pass", "parameter_bounding", "noise_clip", "action_parameter_sizes")
+
+
+class TSMPDQN(OffPolicyAlgorithm):
+    """
+    Twin-Smoothed Multi-Pass Deep Q-Network (TS-MP-DQN) for hybrid (parameterized) action spaces.
+
+    Paper: Zhang, Jin, Wang, Zhu and Tomizuka, "Learning Insertion Primitives with Discrete-Continuous
+    Hybrid Action Space for Robotic Assembly Tasks" (ICRA 2022), section "Twin Smoothed MP-DQN" and
+    Algorithm 1. It extends MP-DQN (Bester, James and Konidaris, 2019, https://arxiv.org/abs/1905.04388)
+    with TD3's clipped double-Q learning and target policy smoothing (Fujimoto et al., 2018).
+
+    An actor mu(s) gives the parameters of all K discrete actions; a multi-pass Q-network evaluates
+    Q(s, k, x_k) for every k in one batched forward. Two Q-networks; the target is
+    ``r + gamma (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))`` with ``x'`` the smoothed target-actor output;
+    the actor minimises ``-sum_k Q_1(s, k, x_k(s))``. Acting is epsilon-greedy over k at smoothed
+    parameters. Parameters are smoothed in the scaled space [-1, 1], where the paper's sigma = 0.2 and
+    c = e^-2 are read.
+
+    The action space must be ``Tuple((Discrete(K), Box(low, high, (P,))))``; see
+    :mod:`sb3_hybrid.common.spaces` for how an env declares which parameters belong to which action.
+    ``predict`` returns ``(k, x)`` for one observation and a list of per-env ``(k, x)`` for a batch.
+
+    :param policy: the policy model to use (``"MlpPolicy"``, ``"MultiInputPolicy"``, or a class)
+    :param env: the environment to learn from (if registered in Gymnasium, can be str; ``None`` when loading)
+    :param learning_rate: learning rate of the Q-networks (a float or a schedule of the remaining progress)
+    :param actor_learning_rate: learning rate of the actor (float or schedule); the reference MP-DQN code
+        uses a rate ten times smaller than the Q-network's
+    :param buffer_size: size of the replay buffer (paper: 10,000)
+    :param learning_starts: how many steps to collect (uniformly random actions) before learning starts
+    :param batch_size: minibatch size of each gradient step (paper: 128)
+    :param tau: soft update coefficient of all target networks (between 0 and 1)
+    :param gamma: discount factor (paper: 0.95)
+    :param train_freq: update the model every ``train_freq`` steps, or ``(n, "step" | "episode")``
+    :param gradient_steps: gradient steps after each rollout; -1 as many as environment steps collected
+    :param replay_buffer_class: replay buffer class; ``None`` picks the plain, n-step or Dict one; SB3's
+        own classes (including ``HerReplayBuffer``) are mapped to their hybrid-action versions
+    :param replay_buffer_kwargs: keyword arguments for the replay buffer
+    :param optimize_memory_usage: memory-efficient replay buffer variant (see SB3)
+    :param n_steps: n-step returns when > 1 (uses the n-step buffer)
+    :param exploration_fraction: fraction of the training over which epsilon decays linearly
+    :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice of k
+    :param exploration_final_eps: final epsilon
+    :param policy_noise_initial: standard deviation sigma of the smoothing noise at the first episode, in
+        scaled units (paper: 0.2)
+    :param policy_noise_final: sigma after ``policy_noise_decay_episodes`` episodes (paper: 0)
+    :param policy_noise_decay_episodes: episodes over which sigma decays linearly (paper: 10,000 trajectories)
+    :param noise_clip: clip c of the smoothing noise, scaled units (paper: e^-2)
+    :param target_policy_noise: sigma of the smoothing noise in the Q target; ``None`` uses the decaying
+        acting sigma, as the paper does (TD3 instead keeps a constant 0.2)
+    :param smooth_actor_loss: whether the actor loss evaluates Q at smoothed parameters (the paper's
+        equation for L_theta uses the smoothed x) or at the plain actor output
+    :param random_parameters_on_explore: when epsilon picks a random k, also draw all parameters uniformly
+        (what the reference MP-DQN code does without Ornstein-Uhlenbeck noise); the paper keeps the
+        actor's smoothed parameters
+    :param n_critics: number of Q-networks (2: twin; 1: MP-DQN)
+    :param multi_pass: multi-pass Q-networks (MP-DQN) or a single pass over the joint parameters (P-DQN)
+    :param parameter_bounding: how the actor keeps parameters in bounds: ``"tanh"`` (squashing) or
+        ``"inverting_gradients"`` (Hausknecht and Stone, 2016, as in the reference MP-DQN code)
+    :param policy_delay: the actor and the targets are updated every ``policy_delay`` Q updates (paper: 1)
+    :param max_grad_norm: maximum norm of the gradients of each network (clipping)
+    :param action_parameter_sizes: the parameter layout, one size per discrete action; ``None`` reads the
+        env attribute ``action_parameter_sizes``, or infers an equal split
+    :param stats_window_size: window size for the rollout logging, in episodes
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments for the policy on creation (``net_arch`` etc.)
+    :param verbose: verbosity level: 0 no output, 1 info, 2 debug
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: HybridPolicy
+    actor: ParameterActor
+    actor_target: ParameterActor
+    critic: HybridCritic
+    critic_target: HybridCritic
+    layout: HybridActionLayout
+
+    def __init__(
+        self,
+        policy: str | type[HybridPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 1e-3,
+        actor_learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 10_000,
+        learning_starts: int = 128,
+        batch_size: int = 128,
+        tau: float = 0.01,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        policy_noise_initial: float = 0.2,
+        policy_noise_final: float = 0.0,
+        policy_noise_decay_episodes: int = 10_000,
+        noise_clip: float = float(np.exp(-2.0)),
+        target_policy_noise: float | None = None,
+        smooth_actor_loss: bool = True,
+        random_parameters_on_explore: bool = False,
+        n_critics: int = 2,
+        multi_pass: bool = True,
+        parameter_bounding: str = "tanh",
+        policy_delay: int = 1,
+        max_grad_norm: float = 10.0,
+        action_parameter_sizes: Sequence[int] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=None,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            # Checked by hybrid_action_layout in _setup_model, which names what is wrong.
+            supported_action_spaces=None,
+            support_multi_env=True,
+        )
+        self.actor_learning_rate = actor_learning_rate
+        self.exploration_fraction = exploration_fraction
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.policy_noise_initial = policy_noise_initial
+        self.policy_noise_final = policy_noise_final
+        self.policy_noise_decay_episodes = policy_noise_decay_episodes
+        self.noise_clip = noise_clip
+        self.target_policy_noise = target_policy_noise
+        self.smooth_actor_loss = smooth_actor_loss
+        self.random_parameters_on_explore = random_parameters_on_explore
+        self.n_critics = n_critics
+        self.multi_pass = multi_pass
+        self.parameter_bounding = parameter_bounding
+        self.policy_delay = policy_delay
+        self.max_grad_norm = max_grad_norm
+        self.action_parameter_sizes = None if action_parameter_sizes is None else tuple(action_parameter_sizes)
+        # Current values of the two exploration schedules, updated after every env step.
+        self.exploration_rate = exploration_initial_eps
+        self.policy_noise = policy_noise_initial
+
+        if _init_setup_model:
+            self._setup_model()
+
+    def _resolve_layout(self) -> HybridActionLayout:
+        declared = declared_parameter_sizes(self.env)
+        sizes = self.action_parameter_sizes
+        if sizes is not None and declared is not None and tuple(sizes) != declared:
+            raise HybridActionSpaceError(
+                f"`{LAYOUT_ATTRIBUTE}`={tuple(sizes)} was passed but the env declares {LAYOUT_ATTRIBUTE}={declared}"
+            )
+        return hybrid_action_layout(self.action_space, sizes if sizes is not None else declared)
+
+    def _policy_construction_kwargs(self) -> dict[str, Any]:
+        own = {name: getattr(self, name) for name in _POLICY_ARGUMENTS}
+        clashes = [name for name in _POLICY_ARGUMENTS if name in self.policy_kwargs and self.policy_kwargs[name] != own[name]]
+        if clashes:
+            raise ValueError(f"Pass {clashes} to {type(self).__name__}(...) directly, not through policy_kwargs")
+        return {**self.policy_kwargs, **own}
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
+        self.set_random_seed(self.seed)
+        self.layout = self._resolve_layout()
+        self.action_parameter_sizes = self.layout.parameter_sizes
+
+        # SB3 sizes its buffers from the action space, which a Tuple does not have: use the hybrid versions.
+        if self.replay_buffer_class is None:
+            if isinstance(self.observation_space, spaces.Dict):
+                if self.n_steps > 1:
+                    raise ValueError("n-step returns are not supported for Dict observation spaces (as in SB3)")
+                self.replay_buffer_class = HybridDictReplayBuffer
+            elif self.n_steps > 1:
+                self.replay_buffer_class = HybridNStepReplayBuffer
+                self.replay_buffer_kwargs.update({"n_steps": self.n_steps, "gamma": self.gamma})
+            else:
+                self.replay_buffer_class = HybridReplayBuffer
+        else:
+            self.replay_buffer_class = hybrid_buffer_class(self.replay_buffer_class)
+
+        if self.replay_buffer is None:
+            replay_buffer_kwargs = self.replay_buffer_kwargs.copy()
+            if issubclass(self.replay_buffer_class, HerReplayBuffer):
+                if self.env is None:
+                    raise ValueError("HerReplayBuffer needs an environment")
+                replay_buffer_kwargs["env"] = self.env
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                optimize_memory_usage=self.optimize_memory_usage,
+                **replay_buffer_kwargs,
+            )
+
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **self._policy_construction_kwargs()
+        )
+        self.policy = self.policy.to(self.device)
+        self._convert_train_freq()
+        self._create_aliases()
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        self.policy.parameter_noise_std = self.policy_noise
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.actor_target = self.policy.actor_target
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+
+    def _policy_noise_at(self, episode: int) -> float:
+        if self.policy_noise_decay_episodes <= 0:
+            return self.policy_noise_final
+        fraction = min(1.0, episode / self.policy_noise_decay_episodes)
+        return self.policy_noise_initial + fraction * (self.policy_noise_final - self.policy_noise_initial)
+
+    def _on_step(self) -> None:
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.policy_noise = self._policy_noise_at(self._episode_num)
+        self.policy.parameter_noise_std = self.policy_noise
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+        self.logger.record("rollout/policy_noise", self.policy_noise)
+
+    def _random_action(self) -> HybridAction:
+        k, x = self.action_space.sample()
+        return int(k), np.asarray(x, dtype=np.float32)
+
+    def _explore(self, action: HybridAction) -> HybridAction:
+        if np.random.rand() >= self.exploration_rate:
+            return action
+        if self.random_parameters_on_explore:
+            return self._random_action()
+        return int(np.random.randint(self.layout.n_discrete)), action[1]
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[HybridAction | list[HybridAction], tuple[np.ndarray, ...] | None]:
+        """Get ``(k, x)`` for one observation, or a list of per-env ``(k, x)`` for a batch of observations.
+
+        Not deterministic: parameters smoothed with the current sigma, then epsilon-greedy over k per env.
+
+        :param observation: the input observation (one, or a batch as a VecEnv gives it)
+        :param state: unused (no recurrent policies)
+        :param episode_start: unused
+        :param deterministic: greedy k at the actor's parameters, without noise
+        :return: the action(s) and the (unchanged) state
+        """
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if deterministic or self.exploration_rate <= 0:
+            return actions, state
+        if isinstance(actions, list):
+            return [self._explore(a) for a in actions], state
+        return self._explore(actions), state
+
+    def _sample_action(  # type: ignore[override]
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[list[HybridAction], np.ndarray]:
+        if self.num_timesteps < learning_starts:
+            actions = [self._random_action() for _ in range(n_envs)]
+        else:
+            assert self._last_obs is not None, "self._last_obs was not set"
+            actions, _ = self.predict(self._last_obs, deterministic=False)  # type: ignore[assignment]
+        discrete = np.array([k for k, _ in actions])
+        scaled = np.clip(self.layout.scale(np.stack([x for _, x in actions])), -1.0, 1.0)
+        return actions, encode_buffer_actions(discrete, scaled)
+
+    def _actor_loss(self, observations: Any) -> th.Tensor:
+        noise_std = self.policy_noise if self.smooth_actor_loss else 0.0
+        parameters = self.actor(observations)
+        if self.parameter_bounding == "tanh":
+            return -self.critic.q1_forward(observations, self.policy.smooth(parameters, noise_std)).sum(dim=1).mean()
+        # Inverting gradients: take dQ/dx at the unclipped output, then scale it by the room left to the
+        # bound it points at (negative past the bound), so that x is pushed back rather than clipped.
+        detached = parameters.detach().requires_grad_(True)
+        q_sum = self.critic.q1_forward(observations, self.policy.smooth(detached, noise_std, clip=False)).sum(dim=1).mean()
+        (grad,) = th.autograd.grad(q_sum, detached)
+        bounded = parameters.detach()
+        grad = th.where(grad > 0, grad * (1.0 - bounded) / 2.0, grad * (bounded + 1.0) / 2.0)
+        return -(grad * parameters).sum(dim=1).mean()
+
+    @th.no_grad()
+    def _q_target(
+        self, rewards: th.Tensor, dones: th.Tensor, next_observations: Any, discounts: th.Tensor | float, noise_std: float
+    ) -> th.Tensor:
+        """Clipped double-Q target ``r + discount (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))``, shape (B, 1)."""
+        next_parameters = self.policy.smooth(self.actor_target(next_observations), noise_std)
+        # The max over k is taken inside each target network, then the minimum across networks.
+        next_q = th.stack([q.max(dim=1).values for q in self.critic_target(next_observations, next_parameters)], dim=1)
+        return rewards + (1 - dones) * discounts * next_q.min(dim=1, keepdim=True).values
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.critic.optimizer])
+        update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(self._current_progress_remaining))
+        self.logger.record("train/actor_learning_rate", self.actor_lr_schedule(self._current_progress_remaining))
+        target_noise = self.policy_noise if self.target_policy_noise is None else self.target_policy_noise
+        assert self.replay_buffer is not None
+
+        actor_losses, critic_losses, mean_qs = [], [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            discrete, parameters = split_buffer_actions(replay_data.actions)
+
+            target_q = self._q_target(
+                replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
+            )
+
+            current_q = [q.gather(1, discrete.unsqueeze(1)) for q in self.critic(replay_data.observations, parameters)]
+            critic_loss = th.stack([F.mse_loss(q, target_q) for q in current_q]).sum()
+            critic_losses.append(critic_loss.item())
+            mean_qs.append(current_q[0].mean().item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            th.nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+            self.critic.optimizer.step()
+
+            if self._n_updates % self.policy_delay == 0:
+                actor_loss = self._actor_loss(replay_data.observations)
+                actor_losses.append(actor_loss.item())
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                th.nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+                self.actor.optimizer.step()
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+        self.logger.record("train/mean_q", float(np.mean(mean_qs)))
+        self.logger.record("train/policy_noise", self.policy_noise)
+        if actor_losses:
+            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+
+    def learn(
+        self: SelfTSMPDQN,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfTSMPDQN:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+
+class MPDQN(TSMPDQN):
+    """
+    Multi-Pass Deep Q-Network (MP-DQN), the baseline of TS-MP-DQN: one multi-pass Q-network, no smoothing.
+
+    Paper: Bester, James and Konidaris, "Multi-Pass Q-Networks for Deep Reinforcement Learning with
+    Parameterised Action Spaces" (2019), https://arxiv.org/abs/1905.04388. This is :class:`TSMPDQN`
+    configured as MP-DQN; every other argument is TSMPDQN's.
+
+    :param policy: the policy model to use
+    :param env: the environment to learn from
+    :param n_critics: number of Q-networks (MP-DQN: 1)
+    :param policy_noise_initial: smoothing noise at the start (MP-DQN: none)
+    :param policy_noise_final: smoothing noise at the end (MP-DQN: none)
+    :param random_parameters_on_explore: uniformly random parameters on epsilon steps, the only parameter
+        exploration the reference MP-DQN has without Ornstein-Uhlenbeck noise
+    :param kwargs: any other :class:`TSMPDQN` argument
+    """
+
+    def __init__(
+        self,
+        policy: str | type[HybridPolicy],
+        env: GymEnv | str | None,
+        n_critics: int = 1,
+        policy_noise_initial: float = 0.0,
+        policy_noise_final: float = 0.0,
+        random_parameters_on_explore: bool = True,
+        **kwargs: Any,
+    ):
+        super().__init__(
+            policy,
+            env,
+            n_critics=n_critics,
+            policy_noise_initial=policy_noise_initial,
+            policy_noise_final=policy_noise_final,
+            random_parameters_on_explore=random_parameters_on_explore,
+            **kwargs,
+        )
+
+
+class PDQN(MPDQN):
+    """
+    Parameterized Deep Q-Network (P-DQN): as :class:`MPDQN` but the Q-network takes the joint parameter
+    vector in a single pass, so every Q_k depends on every action's parameters.
+
+    Paper: Xiong et al., "Parametrized Deep Q-Networks Learning: Reinforcement Learning with
+    Discrete-Continuous Hybrid Action Space" (2018), https://arxiv.org/abs/1810.06394.
+
+    :param policy: the policy model to use
+    :param env: the environment to learn from
+    :param multi_pass: P-DQN: ``False`` (one pass over the joint parameters)
+    :param kwargs: any other :class:`MPDQN` / :class:`TSMPDQN` argument
+    """
+
+    def __init__(self, policy: str | type[HybridPolicy], env: GymEnv | str | None, multi_pass: bool = False, **kwargs: Any):
+        super().__init__(policy, env, multi_pass=multi_pass, **kwargs)
