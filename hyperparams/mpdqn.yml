@@ -1,0 +1,32 @@
+# RL Zoo hyperparameters of MP-DQN (baseline) on the peg_envs ids.
+# Values from the paper (Zhang et al., ICRA 2022, section V): Q-network and actor of two ReLU layers of 128
+# (the policy's default), batch size 128, replay memory 10,000, gamma 0.95. MP-DQN has no smoothing noise (its class defaults).
+# The paper's horizon H (10 or 20 primitives per episode) is the env's max_primitives; 20 here.
+# n_timesteps counts primitives. The paper does not give its training budget: 200k primitives are about
+# 10,000 episodes of 20 primitives.
+# PegReal-v0 needs the robot's address: add --env-kwargs robot:"'host:port'" token:"'...'" (see
+# docs/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
+
+PegSquare-v0: &peg
+  n_timesteps: !!float 2e5
+  policy: MlpPolicy
+  buffer_size: 10000
+  batch_size: 128
+  gamma: 0.95
+  env_kwargs:
+    max_primitives: 20
+
+PegTriangle-v0:
+  <<: *peg
+
+PegPentagon-v0:
+  <<: *peg
+
+PegSquareTight-v0:
+  <<: *peg
+
+PegRound-v0:
+  <<: *peg
+
+PegReal-v0:
+  <<: *peg

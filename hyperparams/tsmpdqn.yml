@@ -1,0 +1,36 @@
+# RL Zoo hyperparameters of TS-MP-DQN on the peg_envs ids.
+# Values from the paper (Zhang et al., ICRA 2022, section V): Q-network and actor of two ReLU layers of 128
+# (the policy's default), batch size 128, replay memory 10,000, gamma 0.95, smoothing sigma 0.2 at the first episode
+# decaying linearly to 0 over 10,000 trajectories, noise clip c = e^-2 (the default).
+# The paper's horizon H (10 or 20 primitives per episode) is the env's max_primitives; 20 here.
+# n_timesteps counts primitives. The paper does not give its training budget: 200k primitives are about
+# 10,000 episodes of 20 primitives, the span of the sigma decay.
+# PegReal-v0 needs the robot's address: add --env-kwargs robot:"'host:port'" token:"'...'" (see
+# docs/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
+
+PegSquare-v0: &peg
+  n_timesteps: !!float 2e5
+  policy: MlpPolicy
+  buffer_size: 10000
+  batch_size: 128
+  gamma: 0.95
+  policy_noise_initial: 0.2
+  policy_noise_final: 0.0
+  policy_noise_decay_episodes: 10000
+  env_kwargs:
+    max_primitives: 20
+
+PegTriangle-v0:
+  <<: *peg
+
+PegPentagon-v0:
+  <<: *peg
+
+PegSquareTight-v0:
+  <<: *peg
+
+PegRound-v0:
+  <<: *peg
+
+PegReal-v0:
+  <<: *peg
