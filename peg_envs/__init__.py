@@ -1,18 +1,31 @@
 """MuJoCo peg-in-hole environments driven by insertion primitives (Zhang et al.), and their robot interface.
 
 Importing this package registers the Gymnasium ids below; it imports neither mujoco nor any RL library.
+Per task ``Peg<Task>-v0`` (the hybrid primitives), ``Peg<Task>Discrete-v0`` (the discrete-primitive
+baseline) and ``Peg<Task>Velocity-v0`` (the continuous velocity-control baseline), see
+:mod:`peg_envs.wrappers`.
 """
 
 from gymnasium.envs.registration import register
 
 _SIM = "peg_envs.peg_in_hole:PegInHoleEnv"
+_DISCRETE = "peg_envs.wrappers:make_discrete_env"
+_VELOCITY = "peg_envs.wrappers:PegVelocityEnv"
 
-register(id="PegSquare-v0", entry_point=_SIM, kwargs={"shape": "square"})
-register(id="PegTriangle-v0", entry_point=_SIM, kwargs={"shape": "triangle"})
-register(id="PegPentagon-v0", entry_point=_SIM, kwargs={"shape": "pentagon"})
-# the paper's "tighter square" on which primitives for the tight round peg and connectors are learned
-register(id="PegSquareTight-v0", entry_point=_SIM, kwargs={"shape": "square", "clearance": 0.4e-3})
-register(id="PegRound-v0", entry_point=_SIM, kwargs={"shape": "round"})
+_TASKS = {
+    "Square": {"shape": "square"},
+    "Triangle": {"shape": "triangle"},
+    "Pentagon": {"shape": "pentagon"},
+    # the paper's "tighter square" on which primitives for the tight round peg and connectors are learned
+    "SquareTight": {"shape": "square", "clearance": 0.4e-3},
+    "Round": {"shape": "round"},
+}
+for _name, _kwargs in _TASKS.items():
+    register(id=f"Peg{_name}-v0", entry_point=_SIM, kwargs=_kwargs)
+    register(id=f"Peg{_name}Discrete-v0", entry_point=_DISCRETE, kwargs=_kwargs)
+    register(id=f"Peg{_name}Velocity-v0", entry_point=_VELOCITY, kwargs=_kwargs)
 register(id="PegReal-v0", entry_point="peg_envs.real:PegRealEnv")
 
-SIM_ENV_IDS = ("PegSquare-v0", "PegTriangle-v0", "PegPentagon-v0", "PegSquareTight-v0", "PegRound-v0")
+SIM_ENV_IDS = tuple(f"Peg{name}-v0" for name in _TASKS)
+DISCRETE_ENV_IDS = tuple(f"Peg{name}Discrete-v0" for name in _TASKS)
+VELOCITY_ENV_IDS = tuple(f"Peg{name}Velocity-v0" for name in _TASKS)

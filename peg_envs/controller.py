@@ -12,7 +12,8 @@ Exit conditions, tested after every control period in this order:
 * ``"travel"``: the tool has moved the travel limit from where the primitive started (distance for a
   translation or insertion, rotation angle for a rotation);
 * ``"timeout"``: the primitive has run for its time-out;
-* ``"no_motion"``: the commanded twist is zero (nothing is run).
+* ``"no_motion"``: the commanded twist is zero (nothing is run);
+* ``"held"``: only from :meth:`PrimitiveController.hold` (velocity control): the twist ran its periods.
 
 Near the travel limit the commanded speed falls to ``remaining / (approach_periods * control_period)``,
 so that a free motion comes to rest at the limit (within ``travel_tolerance`` of it) instead of coasting
@@ -30,7 +31,7 @@ from peg_envs.primitives import Primitive
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_angle, quat_conj, quat_mul
 
-EXIT_REASONS = ("force", "travel", "timeout", "safety", "fault", "no_motion")
+EXIT_REASONS = ("force", "travel", "timeout", "safety", "fault", "no_motion", "held")
 
 
 @dataclass(frozen=True)
@@ -120,8 +121,6 @@ class PrimitiveController:
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
         x0, y0, z0 = p0.tolist()
         timeout = primitive.timeout
-        safety_f2, safety_t2 = self.safety_force**2, self.safety_torque**2
-        workspace = self.workspace
         travel, steps, reason, detail = 0.0, 0, "timeout", ""
         state = start
         try:
@@ -130,16 +129,12 @@ class PrimitiveController:
                 cmd = twist if remaining >= approach else twist * max(remaining / approach, 0.0)
                 state = robot.command_twist(cmd)
                 steps += 1
+                detail = self.safety_violation(state)
+                if detail:
+                    reason = "safety"
+                    break
                 fx, fy, fz = state.force.tolist()
                 tx, ty, tz = state.torque.tolist()
-                if fx * fx + fy * fy + fz * fz > safety_f2 or tx * tx + ty * ty + tz * tz > safety_t2:
-                    reason, detail = "safety", f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
-                    break
-                if workspace is not None:
-                    detail = workspace.violation(state) or ""
-                    if detail:
-                        reason = "safety"
-                        break
                 if rotation:
                     if abs(ux * tx + uy * ty + uz * tz) > limit:
                         reason = "force"
@@ -166,3 +161,39 @@ class PrimitiveController:
             d = state.position - p0
             travel = math.sqrt(d @ d)
         return PrimitiveResult(reason, travel, state.time - t0, steps, state, detail)
+
+    def hold(self, twist: np.ndarray, periods: int) -> PrimitiveResult:
+        """Command one twist for ``periods`` control periods: continuous velocity control.
+
+        The safety checks of :meth:`run` apply after every period (a violation stops the robot, reason
+        ``"safety"``); there is no force limit, travel limit or final stop, so consecutive holds make one
+        continuous motion. The reason is ``"held"`` when all periods ran, ``"fault"`` on a
+        :class:`RobotFault`; ``travel`` is the distance the tool point moved (m).
+        """
+        robot = self.robot
+        twist = np.asarray(twist, dtype=np.float64)
+        start = state = robot.read_state()
+        steps, reason, detail = 0, "held", ""
+        try:
+            for _ in range(periods):
+                state = robot.command_twist(twist)
+                steps += 1
+                detail = self.safety_violation(state)
+                if detail:
+                    reason = "safety"
+                    state = robot.stop()
+                    break
+        except RobotFault as err:
+            reason, detail = "fault", str(err)
+        d = state.position - start.position
+        return PrimitiveResult(reason, math.sqrt(d @ d), state.time - start.time, steps, state, detail)
+
+    def safety_violation(self, state: ToolState) -> str:
+        """Why ``state`` breaks the safety limits (wrench, workspace), or ``""`` if it does not."""
+        fx, fy, fz = state.force.tolist()
+        tx, ty, tz = state.torque.tolist()
+        if fx * fx + fy * fy + fz * fz > self.safety_force**2 or tx * tx + ty * ty + tz * tz > self.safety_torque**2:
+            return f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
+        if self.workspace is not None:
+            return self.workspace.violation(state) or ""
+        return ""

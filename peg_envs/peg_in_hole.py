@@ -8,12 +8,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from peg_envs.controller import PrimitiveController
+from peg_envs.controller import PrimitiveController, PrimitiveResult
 from peg_envs.geometry import SHAPES, PegShape
 from peg_envs.primitives import (
     ACTION_PARAMETER_SIZES,
+    Primitive,
     PrimitiveConfig,
-    PrimitiveType,
     hybrid_action_space,
     make_primitive,
     validate_action,
@@ -142,6 +142,7 @@ class PegInHoleEnv(gym.Env):
             raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
         self.peg_shape = _resolve_shape(shape, hole_size, clearance)
         self.max_primitives = max_primitives
+        self._max_steps = max_primitives  # steps before truncation; an env with finer steps sets its own
         self.render_mode = render_mode
         self.width, self.height = width, height
         self.nominal_hole = HolePose(np.asarray(hole_position, dtype=np.float64), float(hole_yaw))
@@ -186,25 +187,15 @@ class PegInHoleEnv(gym.Env):
         return self.task.observation(state, self.nominal_hole), info
 
     def step(self, action):
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step(): the episode has ended")
-        k, params = validate_action(action)
-        result = self.controller.run(make_primitive(k, params, self.primitive_config))
-        self._n_primitives += 1
-        state = result.state
-        unstable = result.exit_reason == "fault"
-        safety = result.exit_reason == "safety"
-        success = not unstable and self.task.is_success(state, self.true_hole)
-        reward = 0.0 if unstable else self.task.reward(state, self.true_hole)
-        terminated = success or unstable or safety
-        truncated = not terminated and self._n_primitives >= self.max_primitives
-        self._needs_reset = terminated or truncated
-        info = self._info(state, exit_reason=result.exit_reason, primitive=PrimitiveType(k).name.lower(),
-                          travel=result.travel, duration=result.duration, detail=result.detail, success=success,
-                          unstable=unstable, safety=safety)
-        if self.render_mode == "human":
-            self.render()
-        return self.task.observation(state, self.nominal_hole), reward, terminated, truncated, info
+        """Run one primitive: a hybrid action ``(k, x)``, or a ready-made :class:`~peg_envs.primitives.Primitive`
+        (how :class:`peg_envs.wrappers.DiscretePrimitives` passes parameters the Box excludes, e.g. f_lim = inf)."""
+        self._check_running()
+        if isinstance(action, Primitive):
+            primitive = action
+        else:
+            k, params = validate_action(action)
+            primitive = make_primitive(k, params, self.primitive_config)
+        return self._conclude_step(self.controller.run(primitive), primitive.kind.name.lower())
 
     def render(self):
         if self.render_mode is None:
@@ -234,6 +225,28 @@ class PegInHoleEnv(gym.Env):
         self.robot.close()
 
     # --- helpers -----------------------------------------------------------------------------------------------
+    def _check_running(self) -> None:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(): the episode has ended")
+
+    def _conclude_step(self, result: PrimitiveResult, primitive_name: str):
+        """Count the step; observation, reward, termination and info after ``result`` (every action interface)."""
+        self._n_primitives += 1
+        state = result.state
+        unstable = result.exit_reason == "fault"
+        safety = result.exit_reason == "safety"
+        success = not unstable and self.task.is_success(state, self.true_hole)
+        reward = 0.0 if unstable else self.task.reward(state, self.true_hole)
+        terminated = success or unstable or safety
+        truncated = not terminated and self._n_primitives >= self._max_steps
+        self._needs_reset = terminated or truncated
+        info = self._info(state, exit_reason=result.exit_reason, primitive=primitive_name,
+                          travel=result.travel, duration=result.duration, detail=result.detail, success=success,
+                          unstable=unstable, safety=safety)
+        if self.render_mode == "human":
+            self.render()
+        return self.task.observation(state, self.nominal_hole), reward, terminated, truncated, info
+
     def _info(self, state, *, exit_reason: str, primitive: str, travel: float, duration: float, detail: str = "",
               success: bool = False, unstable: bool = False, safety: bool = False) -> dict[str, Any]:
         return {

@@ -140,6 +140,20 @@ def parameter_slice(k: int) -> slice:
     return slice(start, start + ACTION_PARAMETER_SIZES[k])
 
 
+def capped_velocity(v: np.ndarray, min_speed_fraction: float) -> np.ndarray:
+    """A velocity in units of the maximum speed with its norm capped at 1; under ``min_speed_fraction`` it is zero.
+
+    The cap makes the maximum bound the speed, not each component; a zero result means "no motion".
+    """
+    v = np.array(v, dtype=np.float64)
+    norm = float(np.linalg.norm(v))
+    if norm > 1.0:
+        v /= norm
+    elif norm < min_speed_fraction:
+        v[:] = 0.0
+    return v
+
+
 def make_primitive(k: int, params: np.ndarray, config: PrimitiveConfig = PrimitiveConfig()) -> Primitive:
     """Primitive ``k`` from the full parameter vector (only its own slice is read).
 
@@ -152,12 +166,7 @@ def make_primitive(k: int, params: np.ndarray, config: PrimitiveConfig = Primiti
     if kind is PrimitiveType.INSERTION:
         twist[2] = -config.v_max
         return Primitive(kind, twist, float(x[0]), config.translation_limit, config.timeout)
-    direction = x[:3].astype(np.float64)
-    norm = float(np.linalg.norm(direction))
-    if norm > 1.0:
-        direction /= norm
-    elif norm < config.min_speed_fraction:
-        direction[:] = 0.0  # no direction: the controller reports "no_motion"
+    direction = capped_velocity(x[:3], config.min_speed_fraction)
     if kind is PrimitiveType.TRANSLATION:
         twist[:3] = direction * config.v_max
         return Primitive(kind, twist, float(x[3]), config.translation_limit, config.timeout)

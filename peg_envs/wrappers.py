@@ -1,0 +1,257 @@
+"""The paper's two non-hybrid baselines, on the same tasks, physics, robot and controller as the hybrid envs.
+
+* :class:`DiscretePrimitives` (ids ``Peg<Shape>Discrete-v0``): the discrete primitives of Vuong et al. as
+  the paper's "Baselines" section describes them, 52 fixed primitives behind a ``Discrete(52)`` action, for
+  DQN.
+* :class:`PegVelocityEnv` (ids ``Peg<Shape>Velocity-v0``): continuous velocity control, a Cartesian twist
+  (``Box(6)``) held for a fixed time each step, for SAC.
+
+Both reuse :class:`~peg_envs.peg_in_hole.PegInHoleEnv` whole (robot, task, reset, observation, reward,
+success, safety checks, termination); only the action interface differs.
+
+**The 52 discrete primitives.** The paper: "six translation or rotation directions (±X, ±Y, ±Z), two
+velocity choices (v = 0.2 or 0.5), and four force thresholds (f_lim = 1, 2, 3, +inf). Thus the total
+primitive numbers are 48 for translation and rotation, 4 for insertion." 48 = 6 x 2 x 4 leaves room for
+six signed directions *in all*, not six per type (that would be 96 + 4 = 100). The six directions are read
+as the three signed axes, of which X and Y translate and Z rotates (yaw):
+
+* translation along ±X, ±Y (4 directions), rotation about ±Z (2 directions), each at 2 speeds and with 4
+  force limits: (4 + 2) x 2 x 4 = 48;
+* insertion, (0, 0, -v_max) as in the hybrid env, with the 4 force limits: 4. Total 52.
+
+Why this reading: these are exactly the degrees of freedom the task leaves uncertain (the hole's pose is
+noisy in x, y and yaw, the peg starts upright above the hole, displaced in x, y and yaw), and the
+downward motion along Z is what the 4 insertion primitives are for. The other reading (both types along
+all three axes, 100 primitives) is one keyword away: ``translation_axes="xyz", rotation_axes="xyz"``.
+
+**Speeds.** The paper's "v = 0.2 or 0.5" are in the units it gives ``v_max = 0.5 cm/s or rad/s`` in, so
+0.5 is full speed: the speeds are the fractions 0.4 and 1.0 of the env's ``v_max`` (translation) and
+``w_max`` (rotation). A slow primitive keeps its travel limit and gets its time-out scaled by 1 / speed,
+so that it can move as far as a fast one (the env's time-out is twice the duration of a full-speed
+translation; unscaled, a 0.4 v_max translation would time out after 20 of its 25 mm).
+
+**f_lim = +inf** is a real "no force limit": such a primitive ends only on its travel limit, its time-out
+or a safety stop (30 N by default, which ends the episode). The wrapper hands the env ready-made
+:class:`~peg_envs.primitives.Primitive` objects, which :meth:`PegInHoleEnv.step` accepts besides ``(k, x)``,
+because the hybrid Box bounds f_lim to [0, 5] N.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any, SupportsInt
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from peg_envs.peg_in_hole import PegInHoleEnv
+from peg_envs.primitives import (
+    ACTION_PARAMETER_SIZES,
+    Primitive,
+    PrimitiveConfig,
+    PrimitiveType,
+    capped_velocity,
+    make_primitive,
+    parameter_slice,
+)
+
+_AXES = "xyz"
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscretePrimitiveSpec:
+    """One discrete primitive, as the agent's action table lists it.
+
+    :param kind: translation, rotation or insertion
+    :param axis: "x", "y" or "z": the direction of a translation, the axis of a rotation ("z" for insertion)
+    :param sign: +1 or -1 along (about) the axis
+    :param speed: fraction of ``v_max`` (translation, insertion) or ``w_max`` (rotation)
+    :param f_lim: force limit (N); ``math.inf`` for none
+    """
+
+    kind: PrimitiveType
+    axis: str
+    sign: int
+    speed: float
+    f_lim: float
+
+    def __str__(self) -> str:
+        unit = "w_max" if self.kind is PrimitiveType.ROTATION else "v_max"
+        sign = "+" if self.sign > 0 else "-"
+        return f"{self.kind.name.lower()} {sign}{self.axis} at {self.speed:g} {unit}, f_lim {self.f_lim:g} N"
+
+    def primitive(self, config: PrimitiveConfig) -> Primitive:
+        """The :class:`Primitive` of this spec under the env's constants (travel limits, speeds, time-out)."""
+        params = np.zeros(sum(ACTION_PARAMETER_SIZES), dtype=np.float32)
+        if self.kind is not PrimitiveType.INSERTION:
+            params[parameter_slice(self.kind).start + _AXES.index(self.axis)] = self.sign * self.speed
+        # make_primitive sets twist, travel limit and lever arm as the hybrid env does; f_lim and time-out
+        # are replaced because the hybrid Box cannot hold f_lim = inf and slow primitives need longer
+        return dataclasses.replace(make_primitive(int(self.kind), params, config), f_lim=float(self.f_lim),
+                                   timeout=config.timeout / self.speed)
+
+
+def discrete_primitive_specs(translation_axes: str = "xy", rotation_axes: str = "z",
+                             speeds: Sequence[float] = (0.4, 1.0),
+                             force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf)) -> tuple[DiscretePrimitiveSpec, ...]:
+    """The action table: translations, then rotations (per axis, + before -, per speed, per force limit),
+    then one full-speed insertion per force limit. See the module docstring for the defaults."""
+    for axes in (translation_axes, rotation_axes):
+        if len(set(axes)) != len(axes) or not set(axes) <= set(_AXES):
+            raise ValueError(f"axes must be distinct letters of 'xyz', got {axes!r}")
+    if not speeds or not all(0.0 < s <= 1.0 for s in speeds) or len(set(speeds)) != len(speeds):
+        raise ValueError(f"speeds must be distinct fractions in (0, 1], got {speeds}")
+    if not force_limits or not all(f >= 0.0 for f in force_limits) or len(set(force_limits)) != len(force_limits):
+        raise ValueError(f"force limits must be distinct and non-negative (N), got {force_limits}")
+    specs = [
+        DiscretePrimitiveSpec(kind, axis, sign, float(speed), float(f_lim))
+        for kind, axes in ((PrimitiveType.TRANSLATION, translation_axes), (PrimitiveType.ROTATION, rotation_axes))
+        for axis in axes
+        for sign in (1, -1)
+        for speed in speeds
+        for f_lim in force_limits
+    ]
+    specs += [DiscretePrimitiveSpec(PrimitiveType.INSERTION, "z", -1, 1.0, float(f)) for f in force_limits]
+    return tuple(specs)
+
+
+class DiscretePrimitives(gym.ActionWrapper):
+    """The discrete-primitive baseline (Vuong et al.): a ``Discrete(52)`` action over a peg-in-hole env.
+
+    Observation, reward, termination, truncation (after ``max_primitives`` primitives) and info are the
+    wrapped env's; see :class:`~peg_envs.peg_in_hole.PegInHoleEnv`.
+
+    **Action space** ``Discrete(52)`` by default, in the order of :func:`discrete_primitive_specs`
+    (:attr:`specs` lists them, ``str(spec)`` names one):
+
+    =======  ===========  ==============  ===============  ===============
+    actions  primitive    direction       speed            f_lim (N)
+    =======  ===========  ==============  ===============  ===============
+    0-15     translation  +x, -x          0.4, 1.0 v_max   1, 2, 3, inf
+    16-31    translation  +y, -y          0.4, 1.0 v_max   1, 2, 3, inf
+    32-47    rotation     about +z, -z    0.4, 1.0 w_max   1, 2, 3, inf
+    48-51    insertion    -z              1.0 v_max        1, 2, 3, inf
+    =======  ===========  ==============  ===============  ===============
+
+    Index = ((direction * n_speeds) + speed) * n_force_limits + force limit, directions in the order
+    +x, -x, +y, -y, +z rotation, -z rotation. Travel limits are the env's (25 mm, 4 degrees); a primitive's
+    time-out is the env's divided by its speed. An action that is not an integer in range raises
+    ``ValueError``.
+
+    :param env: a :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, possibly wrapped
+    :param translation_axes: axes translated along, both signs each
+    :param rotation_axes: axes rotated about, both signs each
+    :param speeds: speeds of translations and rotations, fractions of ``v_max`` / ``w_max``
+    :param force_limits: force limits (N); ``math.inf`` for none
+    """
+
+    def __init__(self, env: gym.Env, *, translation_axes: str = "xy", rotation_axes: str = "z",
+                 speeds: Sequence[float] = (0.4, 1.0),
+                 force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf)) -> None:
+        super().__init__(env)
+        config = getattr(env.unwrapped, "primitive_config", None)
+        if not isinstance(config, PrimitiveConfig):
+            raise TypeError(f"DiscretePrimitives wraps a PegInHoleEnv, got {type(env.unwrapped).__name__}")
+        self.specs = discrete_primitive_specs(translation_axes, rotation_axes, speeds, force_limits)
+        self.primitives = tuple(spec.primitive(config) for spec in self.specs)
+        self.action_space = spaces.Discrete(len(self.specs))
+
+    def action(self, action: SupportsInt) -> Primitive:
+        if isinstance(action, np.ndarray) and action.shape == ():
+            action = action.item()
+        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+            raise ValueError(f"a discrete primitive is an integer in 0..{len(self.specs) - 1}, got {action!r}")
+        if not 0 <= action < len(self.specs):
+            raise ValueError(f"a discrete primitive is an integer in 0..{len(self.specs) - 1}, got {action}")
+        return self.primitives[int(action)]
+
+
+def make_discrete_env(shape: str = "square", *, translation_axes: str = "xy", rotation_axes: str = "z",
+                      speeds: Sequence[float] = (0.4, 1.0), force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf),
+                      **env_kwargs: Any) -> DiscretePrimitives:
+    """Entry point of the ``Peg<Shape>Discrete-v0`` ids: a :class:`PegInHoleEnv` (``env_kwargs``, e.g.
+    ``max_primitives``) wrapped in :class:`DiscretePrimitives` (the other keywords)."""
+    return DiscretePrimitives(PegInHoleEnv(shape, **env_kwargs), translation_axes=translation_axes,
+                              rotation_axes=rotation_axes, speeds=speeds, force_limits=force_limits)
+
+
+make_discrete_env.metadata = PegInHoleEnv.metadata  # gym.make reads the render modes off the entry point
+
+
+class PegVelocityEnv(PegInHoleEnv):
+    """The continuous-control baseline: a Cartesian twist held for ``control_periods`` robot control periods
+    per step, on the same robot, safety checks, observation, reward and reset as :class:`PegInHoleEnv`.
+
+    **Action space** ``Box(-1, 1, (6,))``, float32:
+
+    =====  ===================================================  ========================
+    index  meaning                                              bounds
+    =====  ===================================================  ========================
+    0:3    tip velocity (vx, vy, vz) in units of ``v_max``      [-1, 1], norm capped at 1
+    3:6    angular velocity (wx, wy, wz) in units of ``w_max``  [-1, 1], norm capped at 1
+    =====  ===================================================  ========================
+
+    The norms are capped as in the hybrid env, so the tool never moves faster than the primitives do
+    (0.5 cm/s, 0.1 rad/s by default). Out-of-bounds values are clipped; a wrong shape or a NaN / infinite
+    entry raises ``ValueError``.
+
+    **Step**: the twist is held for ``control_periods`` x the robot's control period (default 10 x 30 ms =
+    0.3 s), with no force or travel limit and no stop between steps, so consecutive steps make one continuous
+    motion. At full speed a step moves 1.5 mm, and pushing into a rigid contact for one step builds up about
+    3 N (2000 N/m x 1.5 mm), the scale of the primitives' f_lim: the agent can react to a contact long
+    before the safety limit. The safety checks of the primitive controller (force, torque, workspace, tilt)
+    run after every control period; a violation stops the robot and ends the episode.
+
+    **Observation, reward, termination**: as :class:`PegInHoleEnv` (``Box(18)``; ``10 ** (3 - d)`` per step;
+    success, safety stop, unstable simulation). ``info["primitive"]`` is ``"velocity"``,
+    ``info["exit_reason"]`` is ``"held"``, ``"safety"`` or ``"fault"``, ``info["travel"]`` the distance the
+    tip moved (m), ``info["n_primitives"]`` the steps taken.
+
+    **Truncation** after :attr:`max_steps` steps: the same simulated time as ``max_primitives`` primitives
+    that each run at full speed over their whole travel, ``translation_limit / v_max`` = 5 s each (the
+    longest a full-speed translation or insertion runs; in the same time the velocity agent can move as far
+    as H such primitives, H x 25 mm). ``max_steps = ceil(max_primitives x 5 s / 0.3 s)``: 334 steps (100.2 s)
+    for the default H = 20, 167 steps (50.1 s) for H = 10. Slower primitives, up to their 10 s time-out,
+    could take longer but cover no more distance.
+
+    :param shape: as :class:`PegInHoleEnv`
+    :param control_periods: robot control periods (default 30 ms each) one step holds its twist
+    :param max_primitives: the H whose time budget the episode gets (see Truncation)
+    :param max_steps: steps before truncation; ``None``: from ``max_primitives`` as above
+    :param env_kwargs: every other keyword of :class:`PegInHoleEnv` (``v_max``, ``w_max`` scale the action,
+        ``translation_limit`` / ``v_max`` sets the time budget per primitive)
+    """
+
+    #: not a hybrid action: nothing for sb3_hybrid to split
+    action_parameter_sizes = None
+
+    def __init__(self, shape: str = "square", *, control_periods: int = 10, max_primitives: int = 20,
+                 max_steps: int | None = None, **env_kwargs: Any) -> None:
+        if control_periods < 1:
+            raise ValueError(f"control_periods must be at least 1, got {control_periods}")
+        super().__init__(shape, max_primitives=max_primitives, **env_kwargs)
+        self.control_periods = control_periods
+        self.step_duration = control_periods * self.robot.control_period
+        budget = max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max
+        # the small margin keeps a budget that is a whole number of steps from rounding up on float error
+        self.max_steps = max_steps if max_steps is not None else math.ceil(budget / self.step_duration - 1e-9)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
+        self._max_steps = self.max_steps
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+
+    def step(self, action):
+        self._check_running()
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (6,):
+            raise ValueError(f"a twist action has shape (6,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"a twist action must be finite, got {a}")
+        a = np.clip(a, -1.0, 1.0)
+        config = self.primitive_config
+        twist = np.concatenate([capped_velocity(a[:3], config.min_speed_fraction) * config.v_max,
+                                capped_velocity(a[3:], config.min_speed_fraction) * config.w_max])
+        return self._conclude_step(self.controller.hold(twist, self.control_periods), "velocity")
