@@ -26,8 +26,8 @@ PegSquareDiscrete-v0: &peg-discrete
   env_kwargs:
     max_primitives: 20
   # logs info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success
-  monitor_kwargs:
-    info_keywords: [is_success]
+  # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 PegTriangleDiscrete-v0:
   <<: *peg-discrete

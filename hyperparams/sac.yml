@@ -21,8 +21,8 @@ PegSquareVelocity-v0: &peg-velocity
   ent_coef: auto
   env_kwargs:
     max_primitives: 20
-  monitor_kwargs:
-    info_keywords: [is_success]
+  # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 PegTriangleVelocity-v0:
   <<: *peg-velocity
