@@ -45,6 +45,20 @@ def test_batched_forward_equals_k_separate_forwards():
         th.testing.assert_close(batched[:, k], separate)
 
 
+@pytest.mark.parametrize("multi_pass", [True, False])
+def test_taken_action_q_equals_the_full_forward(multi_pass):
+    th.manual_seed(2)
+    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[32, 32], multi_pass=multi_pass)
+    features, x, k = th.randn(7, 5), th.randn(7, 9), th.tensor([0, 1, 2, 2, 1, 0, 0])
+    th.testing.assert_close(net.forward_taken(features, x, k), net(features, x).gather(1, k.unsqueeze(1)))
+
+
+def test_multi_pass_without_hidden_layers():
+    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[])
+    jac = q_jacobian(net, th.randn(1, 5), th.randn(9))
+    assert th.all(jac[~th.as_tensor(LAYOUT.parameter_mask()).bool()] == 0.0)
+
+
 def test_predict_single_and_batch_structure():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), seed=0)
     env = HybridBanditEnv()

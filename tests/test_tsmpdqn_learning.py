@@ -1,7 +1,7 @@
 """Learning tests: small budgets, thresholds that a broken algorithm misses.
 
-Reference points (measured with 100 evaluation episodes): a uniformly random policy scores about 0.22 on
-HybridBanditEnv and about 0.1 on HybridReachEnv (always "finish": 0.15, never: 0). The optimal return of
+Reference points (2,000 episodes each): a uniformly random policy scores 0.19 on HybridBanditEnv and
+0.14 on HybridReachEnv (always "finish" scores about 0.15, never finishing 0). The optimal return of
 both is 1.0. CI runs seeds 0 and 1; set SB3_HYBRID_LEARNING_SEEDS=0,1,2 for more.
 """
 
@@ -24,8 +24,8 @@ CASES = [
     (TSMPDQN, HybridReachEnv, 1000, 0.9),
     (MPDQN, HybridReachEnv, 1000, 0.9),
     # P-DQN's single pass lets the move parameter leak into Q(finish): it learns, but slower and less
-    # reliably here (measured 0.34 to 1.0 at 1000 steps over seeds 0-2).
-    (PDQN, HybridReachEnv, 1000, 0.3),
+    # reliably here (measured 0.43 to 0.98 at 1500 steps over seeds 0-2), hence the lower bar.
+    (PDQN, HybridReachEnv, 1500, 0.35),
 ]
 
 

@@ -24,7 +24,7 @@ class HybridBanditEnv(gym.Env):
     Reward                k != c: 0. k == c: action 0 gives ``1 - |x_0 - t|``, action 1
                           ``1 - (|x_1 - t| + |x_2 + t|) / 2``, action 2 (no parameters) gives 1
     Termination           after the single step
-    Optimal return        1.0 (a uniformly random policy averages about 0.22)
+    Optimal return        1.0 (a uniformly random policy averages 0.19)
     ====================  ==============================================================================
 
     :param render_mode: unused, for the Gymnasium API
@@ -80,8 +80,8 @@ class HybridReachEnv(gym.Env):
                           0 = move by ``step_size * x_0``; 1 = finish (no parameters)
     Reward                finish within tolerance: 1; otherwise 0
     Termination           on finish; truncation after ``max_steps`` steps
-    Optimal return        1.0 from every start (at most two moves of 0.5 then finish); a random
-                          policy averages under 0.15
+    Optimal return        1.0 from every start (at most two moves of 0.5 then finish); a uniformly
+                          random policy averages 0.14
     ====================  ==============================================================================
 
     :param max_steps: steps before truncation

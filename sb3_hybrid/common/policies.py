@@ -6,6 +6,7 @@ unscales them to the env's ``[low, high]``.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
@@ -22,6 +23,7 @@ from stable_baselines3.common.torch_layers import (
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
+from torch.nn import functional as F
 
 from sb3_hybrid.common.spaces import HybridActionLayout, hybrid_action_layout
 
@@ -131,16 +133,32 @@ class MultiPassQNetwork(nn.Module):
         """
         if not self.multi_pass:
             return self.q_net(th.cat([features, parameters], dim=1))
-        n_discrete, batch_size = self.n_discrete, features.shape[0]
-        passes = th.cat(
-            [
-                features.unsqueeze(0).expand(n_discrete, batch_size, features.shape[1]),
-                parameters.unsqueeze(0) * self.mask.unsqueeze(1),
-            ],
-            dim=2,
-        )
-        # (K passes, B, K outputs): the Q-value of action k is output k of pass k.
-        return self.q_net(passes).diagonal(dim1=0, dim2=2)
+        own_parameters = parameters.unsqueeze(0) * self.mask.unsqueeze(1)  # (K passes, B, P)
+        if len(self.q_net) == 1:  # no hidden layer: the first layer is the output layer
+            passes = th.cat([features.unsqueeze(0).expand(self.n_discrete, *features.shape), own_parameters], dim=2)
+            return self.q_net(passes).diagonal(dim1=0, dim2=2)
+        # The state part of the first layer is the same in every pass: compute it once, not K times.
+        first, last = self.q_net[0], self.q_net[-1]
+        n_features = features.shape[1]
+        shared = F.linear(features, first.weight[:, :n_features], first.bias)
+        hidden = shared.unsqueeze(0) + th.matmul(own_parameters, first.weight[:, n_features:].T)
+        # Iterating, not slicing: slicing a Sequential builds a new module on every call.
+        for layer in itertools.islice(self.q_net, 1, len(self.q_net) - 1):
+            hidden = layer(hidden)
+        # Pass k only needs output k: one row of the last layer per pass instead of the whole matrix.
+        q_values = th.bmm(hidden, last.weight.unsqueeze(2)).squeeze(2) + last.bias.unsqueeze(1)
+        return q_values.T
+
+    def forward_taken(self, features: th.Tensor, parameters: th.Tensor, discrete: th.Tensor) -> th.Tensor:
+        """Q-value of the taken discrete action only, (B, 1): one pass per sample instead of K.
+
+        :param features: state features (B, F)
+        :param parameters: joint scaled parameters (B, P)
+        :param discrete: the discrete actions taken (B,), long
+        """
+        if self.multi_pass:
+            parameters = parameters * self.mask[discrete]
+        return self.q_net(th.cat([features, parameters], dim=1)).gather(1, discrete.unsqueeze(1))
 
 
 class HybridCritic(BaseModel):
@@ -191,6 +209,12 @@ class HybridCritic(BaseModel):
         with th.set_grad_enabled(not self.share_features_extractor):
             features = self.extract_features(obs, self.features_extractor)
         return tuple(q_net(features, parameters) for q_net in self.q_networks)
+
+    def forward_taken(self, obs: PyTorchObs, parameters: th.Tensor, discrete: th.Tensor) -> tuple[th.Tensor, ...]:
+        """Q-values (B, 1) of the taken discrete actions, from every Q-network (what the Q regression needs)."""
+        with th.set_grad_enabled(not self.share_features_extractor):
+            features = self.extract_features(obs, self.features_extractor)
+        return tuple(q_net.forward_taken(features, parameters, discrete) for q_net in self.q_networks)
 
     def q1_forward(self, obs: PyTorchObs, parameters: th.Tensor) -> th.Tensor:
         """Q-values (B, K) of the first Q-network only (acting, actor loss); no gradient to the features."""

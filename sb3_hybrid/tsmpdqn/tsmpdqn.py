@@ -387,7 +387,7 @@ class TSMPDQN(OffPolicyAlgorithm):
                 replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
             )
 
-            current_q = [q.gather(1, discrete.unsqueeze(1)) for q in self.critic(replay_data.observations, parameters)]
+            current_q = self.critic.forward_taken(replay_data.observations, parameters, discrete)
             critic_loss = th.stack([F.mse_loss(q, target_q) for q in current_q]).sum()
             critic_losses.append(critic_loss.item())
             mean_qs.append(current_q[0].mean().item())

@@ -1,0 +1,131 @@
+"""Gradient steps per second of TSMPDQN against SB3's TD3, and the batched multi-pass forward against a loop.
+
+Both algorithms get the same networks (2 x 128 ReLU), batch (128), one torch thread and the same
+process; their replay buffers are filled with the same number of random transitions first, then
+``train()`` is timed alone. Rounds alternate between the contenders so that machine noise hits both;
+the printed ratios are medians over rounds. Targets: TSMPDQN >= 0.7x TD3 (at equal policy delay);
+batched multi-pass >= 2x the Python loop over K at K = 3, batch 128.
+
+Usage: ``python benchmarks/algo_throughput.py [--rounds 5] [--steps 300]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import TD3
+
+from sb3_hybrid import TSMPDQN
+from sb3_hybrid.common.policies import MultiPassQNetwork
+from sb3_hybrid.common.spaces import hybrid_action_layout
+
+OBS_DIM, N_DISCRETE, PARAMS_PER_ACTION, BATCH = 18, 3, 3, 128
+
+
+class _RandomEnv(gym.Env):
+    """Observation Box(18) (the peg envs' size) with any action space; random observations, zero reward."""
+
+    def __init__(self, action_space: spaces.Space):
+        self.observation_space = spaces.Box(-1.0, 1.0, (OBS_DIM,), dtype=np.float32)
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+def _hybrid_env() -> _RandomEnv:
+    box = spaces.Box(-1.0, 1.0, (N_DISCRETE * PARAMS_PER_ACTION,), dtype=np.float32)
+    return _RandomEnv(spaces.Tuple((spaces.Discrete(N_DISCRETE), box)))
+
+
+def _box_env() -> _RandomEnv:
+    return _RandomEnv(spaces.Box(-1.0, 1.0, (N_DISCRETE * PARAMS_PER_ACTION,), dtype=np.float32))
+
+
+def _steps_per_second(model: Any, steps: int) -> float:
+    start = time.perf_counter()
+    model.train(gradient_steps=steps, batch_size=BATCH)
+    return steps / (time.perf_counter() - start)
+
+
+def _filled(model: Any, n: int = 1000) -> Any:
+    model.learn(n)  # learning_starts = n: only random transitions, no training yet
+    return model
+
+
+def _forward_per_second(fn: Callable[[], th.Tensor], repeats: int) -> float:
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return repeats / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rounds", type=int, default=5, help="alternating measurement rounds")
+    parser.add_argument("--steps", type=int, default=300, help="gradient steps per round and contender")
+    parser.add_argument("--forwards", type=int, default=2000, help="forward passes per round in the multi-pass test")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    common = {"learning_starts": 1000, "batch_size": BATCH, "policy_kwargs": {"net_arch": [128, 128]}, "seed": 0}
+    contenders = {
+        "TSMPDQN": _filled(TSMPDQN("MlpPolicy", _hybrid_env(), **common)),
+        "TD3 (policy_delay=1)": _filled(TD3("MlpPolicy", _box_env(), policy_delay=1, **common)),
+        "TD3 (default delay 2)": _filled(TD3("MlpPolicy", _box_env(), **common)),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in contenders}
+    for _ in range(args.rounds):
+        for name, model in contenders.items():
+            rates[name].append(_steps_per_second(model, args.steps))
+
+    layout = hybrid_action_layout(_hybrid_env().action_space)
+    net = MultiPassQNetwork(OBS_DIM, layout, [128, 128])
+    features, parameters = th.randn(BATCH, OBS_DIM), th.randn(BATCH, layout.n_parameters)
+    mask = th.as_tensor(layout.parameter_mask())
+
+    def batched() -> th.Tensor:
+        return net(features, parameters)
+
+    def looped() -> th.Tensor:
+        return th.stack(
+            [net.q_net(th.cat([features, parameters * mask[k]], dim=1))[:, k] for k in range(layout.n_discrete)], dim=1
+        )
+
+    assert th.allclose(batched(), looped(), atol=1e-6)
+    forward_rates: dict[str, list[float]] = {"batched": [], "loop": []}
+    with th.no_grad():
+        for _ in range(args.rounds):
+            forward_rates["batched"].append(_forward_per_second(batched, args.forwards))
+            forward_rates["loop"].append(_forward_per_second(looped, args.forwards))
+
+    print(f"torch {th.__version__}, threads {th.get_num_threads()}, batch {BATCH}, net 2x128, K={N_DISCRETE}")
+    for name, values in rates.items():
+        rounds = ", ".join(f"{v:.0f}" for v in values)
+        print(f"{name:24s} {statistics.median(values):8.1f} gradient steps/s (rounds: {rounds})")
+    base = statistics.median(rates["TD3 (policy_delay=1)"])
+    ratios = [t / d for t, d in zip(rates["TSMPDQN"], rates["TD3 (policy_delay=1)"], strict=True)]
+    print(f"ratio TSMPDQN / TD3 (policy_delay=1): {statistics.median(ratios):.2f}x (target >= 0.70x)")
+    ratios_default = [t / d for t, d in zip(rates["TSMPDQN"], rates["TD3 (default delay 2)"], strict=True)]
+    print(f"ratio TSMPDQN / TD3 (default delay 2): {statistics.median(ratios_default):.2f}x")
+    print(f"  (TD3 policy_delay=1 median {base:.1f} steps/s)")
+    for name, values in forward_rates.items():
+        print(f"multi-pass {name:8s} {statistics.median(values):9.0f} forwards/s")
+    forward_ratios = [b / lo for b, lo in zip(forward_rates["batched"], forward_rates["loop"], strict=True)]
+    print(f"ratio batched / loop over K: {statistics.median(forward_ratios):.2f}x (target >= 2.00x)")
+
+
+if __name__ == "__main__":
+    main()
