@@ -15,6 +15,8 @@ PegSquare-v0: &peg
   gamma: 0.95
   env_kwargs:
     max_primitives: 20
+  # info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success (a string: Monitor needs a tuple)
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 PegTriangle-v0:
   <<: *peg

@@ -19,6 +19,8 @@ PegSquare-v0: &peg
   policy_noise_decay_episodes: 10000
   env_kwargs:
     max_primitives: 20
+  # info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success (a string: Monitor needs a tuple)
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 PegTriangle-v0:
   <<: *peg

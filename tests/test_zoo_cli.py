@@ -68,6 +68,7 @@ def test_plots(trained, tmp_path):
     # plot_from_file fails on a single run: add a second seed.
     run_zoo("train", "--algo", algo, "--env", ENV_ID, "-f", str(logs), *WITH_EVALUATIONS, "--seed", "1", cwd=logs)
     run_zoo("plot_train", "-a", algo, "-e", ENV_ID, "-f", str(logs), "-w", "1", cwd=tmp_path)
+    run_zoo("plot_train", "-a", algo, "-e", ENV_ID, "-f", str(logs), "-w", "1", "-y", "success", cwd=tmp_path)
     output = tmp_path / "results"
     run_zoo("all_plots", "-a", algo, "-e", ENV_ID, "-f", str(logs), "--no-display", "-o", str(output), cwd=tmp_path)
     assert output.with_suffix(".pkl").is_file()

@@ -52,10 +52,17 @@ def zoo_command(*args: str, command: str = "rl_zoo3") -> list[str]:
     return [console_script(command), *args]
 
 
-def run_zoo(*args: str, cwd: Path, command: str = "rl_zoo3", timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run ``command args...`` in ``cwd``, assert it succeeded and return the finished process."""
+def run_zoo(
+    *args: str, cwd: Path, command: str = "rl_zoo3", env: dict[str, str] | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    """Run ``command args...`` in ``cwd`` (``env`` added to the environment), assert it succeeded, return the process."""
     result = subprocess.run(
-        zoo_command(*args, command=command), cwd=cwd, env=subprocess_env(), capture_output=True, text=True, timeout=timeout
+        zoo_command(*args, command=command),
+        cwd=cwd,
+        env={**subprocess_env(), **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
     )
     assert result.returncode == 0, f"exit {result.returncode}\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}"
     return result
