@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -138,7 +138,7 @@ class MultiPassQNetwork(nn.Module):
             passes = th.cat([features.unsqueeze(0).expand(self.n_discrete, *features.shape), own_parameters], dim=2)
             return self.q_net(passes).diagonal(dim1=0, dim2=2)
         # The state part of the first layer is the same in every pass: compute it once, not K times.
-        first, last = self.q_net[0], self.q_net[-1]
+        first, last = cast(nn.Linear, self.q_net[0]), cast(nn.Linear, self.q_net[-1])
         n_features = features.shape[1]
         shared = F.linear(features, first.weight[:, :n_features], first.bias)
         hidden = shared.unsqueeze(0) + th.matmul(own_parameters, first.weight[:, n_features:].T)
@@ -177,6 +177,8 @@ class HybridCritic(BaseModel):
     :param action_parameter_sizes: parameter layout (one size per discrete action)
     :param multi_pass: multi-pass Q-networks (MP-DQN) or single pass over the joint parameters (P-DQN)
     """
+
+    features_extractor: BaseFeaturesExtractor
 
     def __init__(
         self,
