@@ -257,8 +257,8 @@ class RemoteRobot(Robot):
                 f"robot server at {self._where} answered request {reply.get('id')}, not {self._next_id}"
             )
         if not reply.get("ok"):
-            error = reply.get("error") or {}
-            code, message = str(error.get("code", "internal")), str(error.get("message", ""))
+            refusal = reply.get("error") or {}
+            code, message = str(refusal.get("code", "internal")), str(refusal.get("message", ""))
             if code == "fault":
                 raise RobotFault(message)
             raise RemoteRobotError(code, message)

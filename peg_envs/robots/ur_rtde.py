@@ -95,9 +95,9 @@ class URRobot(Robot):
 
     def tcp_pose_to_tool(self, pose: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """UR TCP pose ``[x, y, z, rx, ry, rz]`` to the env's tool position (m) and quaternion ``(w, x, y, z)``."""
-        pose = np.asarray(pose, dtype=float)
-        quaternion = quat_mul(rotvec_to_quat(pose[3:]), self.tool_quaternion)
-        return pose[:3].copy(), quaternion / np.linalg.norm(quaternion)
+        values = np.asarray(pose, dtype=float)
+        quaternion = quat_mul(rotvec_to_quat(values[3:]), self.tool_quaternion)
+        return values[:3].copy(), quaternion / np.linalg.norm(quaternion)
 
     # --- Robot interface ---------------------------------------------------------------------------------
     def _check_safety(self) -> None:
