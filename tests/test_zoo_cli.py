@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 from zoo_cli import TINY, TINY_OPTIMIZE, run_zoo
+
+import peg_envs  # noqa: F401  (registers the ids the zoo tests name)
+from sb3_hybrid import zoo
 
 ENV_ID = "PegSquare-v0"
 
@@ -73,3 +77,13 @@ def test_plots(trained, tmp_path):
     run_zoo("all_plots", "-a", algo, "-e", ENV_ID, "-f", str(logs), "--no-display", "-o", str(output), cwd=tmp_path)
     assert output.with_suffix(".pkl").is_file()
     run_zoo("plot_from_file", "-i", str(output), "-o", str(tmp_path / "plot"), cwd=tmp_path)
+
+
+@pytest.mark.parametrize(("env_id", "ours"), [("PegSquareDiscrete-v0", True), ("CartPole-v1", False)])
+def test_zoo_algorithm_reads_our_file_for_our_ids_only(env_id, ours, tmp_path):
+    if env_id not in gym.registry:
+        pytest.skip(f"{env_id} is not registered")
+    result = run_zoo("train", "--algo", "dqn", "--env", env_id, "-f", str(tmp_path), *TINY, cwd=tmp_path)
+    loaded = next(line for line in result.stdout.splitlines() if line.startswith("Loading hyperparameters from"))
+    assert (str(zoo.hyperparams_dir()) in loaded) == ours, loaded
+    assert (tmp_path / "dqn" / f"{env_id}_1" / f"{env_id}.zip").is_file()
