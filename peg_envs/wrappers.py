@@ -178,7 +178,7 @@ def make_discrete_env(shape: str = "square", *, translation_axes: str = "xy", ro
                               rotation_axes=rotation_axes, speeds=speeds, force_limits=force_limits)
 
 
-make_discrete_env.metadata = PegInHoleEnv.metadata  # gym.make reads the render modes off the entry point
+make_discrete_env.metadata = PegInHoleEnv.metadata  # type: ignore[attr-defined]  # gym.make reads render modes here
 
 
 class PegVelocityEnv(PegInHoleEnv):
