@@ -226,7 +226,7 @@ class PegVelocityEnv(PegInHoleEnv):
     """
 
     #: not a hybrid action: nothing for sb3_hybrid to split
-    action_parameter_sizes = None
+    action_parameter_sizes = None  # type: ignore[assignment]
 
     def __init__(self, shape: str = "square", *, control_periods: int = 10, max_primitives: int = 20,
                  max_steps: int | None = None, **env_kwargs: Any) -> None:
