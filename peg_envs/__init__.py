@@ -6,13 +6,15 @@ baseline) and ``Peg<Task>Velocity-v0`` (the continuous velocity-control baseline
 :mod:`peg_envs.wrappers`.
 """
 
+from typing import Any
+
 from gymnasium.envs.registration import register
 
 _SIM = "peg_envs.peg_in_hole:PegInHoleEnv"
 _DISCRETE = "peg_envs.wrappers:make_discrete_env"
 _VELOCITY = "peg_envs.wrappers:PegVelocityEnv"
 
-_TASKS = {
+_TASKS: dict[str, dict[str, Any]] = {
     "Square": {"shape": "square"},
     "Triangle": {"shape": "triangle"},
     "Pentagon": {"shape": "pentagon"},
