@@ -59,10 +59,9 @@ def test_user_custom_envs_module_is_not_shadowed(tmp_path):
     assert python("import rl_zoo3.import_envs, custom_envs; print(custom_envs.MARK)", cwd=tmp_path) == "user"
 
 
-def test_wrapper_command_trains(tmp_path):
-    run_zoo(
-        "train", "--algo", "pdqn", "--env", "PegRound-v0", "-f", str(tmp_path), *TINY, command="sb3-hybrid-zoo", cwd=tmp_path
-    )
+def test_wrapper_command_trains_without_the_hook(tmp_path):
+    args = ("train", "--algo", "pdqn", "--env", "PegRound-v0", "-f", str(tmp_path), *TINY)
+    run_zoo(*args, command="sb3-hybrid-zoo", env={"SB3_HYBRID_NO_ZOO_HOOK": "1"}, cwd=tmp_path)
     assert (tmp_path / "pdqn" / "PegRound-v0_1" / "PegRound-v0.zip").is_file()
 
 
