@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import gymnasium as gym
 import pytest
 from zoo_cli import TINY, TINY_OPTIMIZE, run_zoo
 
@@ -56,8 +55,9 @@ def test_continue_training(trained, tmp_path):
 
 
 def test_optimize_two_trials(trained, tmp_path):
+    import optuna
+
     algo, _ = trained
-    optuna = pytest.importorskip("optuna")
     storage = f"sqlite:///{tmp_path / 'study.db'}"
     args = ("--storage", storage, "--study-name", "local", "--seed", "0", "-f", str(tmp_path))
     run_zoo("train", "--algo", algo, "--env", ENV_ID, *TINY_OPTIMIZE, *args, "-params", "learning_starts:50", cwd=tmp_path)
@@ -65,10 +65,10 @@ def test_optimize_two_trials(trained, tmp_path):
     assert len(study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))) == 2
 
 
+# The plots read only the logs, which have the same form for every algorithm: one is enough.
+@pytest.mark.parametrize("trained", ALGOS[:1], indirect=True)
 def test_plots(trained, tmp_path):
     algo, logs = trained
-    if algo != ALGOS[0]:
-        pytest.skip("the plots read only the logs, which are the same for every algorithm")
     # plot_from_file fails on a single run: add a second seed.
     run_zoo("train", "--algo", algo, "--env", ENV_ID, "-f", str(logs), *WITH_EVALUATIONS, "--seed", "1", cwd=logs)
     run_zoo("plot_train", "-a", algo, "-e", ENV_ID, "-f", str(logs), "-w", "1", cwd=tmp_path)
@@ -81,8 +81,6 @@ def test_plots(trained, tmp_path):
 
 @pytest.mark.parametrize(("env_id", "ours"), [("PegSquareDiscrete-v0", True), ("CartPole-v1", False)])
 def test_zoo_algorithm_reads_our_file_for_our_ids_only(env_id, ours, tmp_path):
-    if env_id not in gym.registry:
-        pytest.skip(f"{env_id} is not registered")
     result = run_zoo("train", "--algo", "dqn", "--env", env_id, "-f", str(tmp_path), *TINY, cwd=tmp_path)
     loaded = next(line for line in result.stdout.splitlines() if line.startswith("Loading hyperparameters from"))
     assert (str(zoo.hyperparams_dir()) in loaded) == ours, loaded
