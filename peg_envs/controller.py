@@ -23,7 +23,7 @@ past it on the impedance's momentum: free translations move 25 mm and free rotat
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,6 +46,8 @@ class Workspace:
     low: np.ndarray
     high: np.ndarray
     max_tilt: float = math.radians(20.0)
+    _bounds: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    _min_cos_tilt: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # plain floats: the check runs every control period and numpy's per-call overhead dominates it

@@ -146,8 +146,9 @@ class PegInHoleEnv(gym.Env):
         self.render_mode = render_mode
         self.width, self.height = width, height
         self.nominal_hole = HolePose(np.asarray(hole_position, dtype=np.float64), float(hole_yaw))
+        noise_x, noise_y, noise_yaw = (float(v) for v in hole_noise_std)
         self.task = PegTask(
-            hole_noise_std=tuple(hole_noise_std), start_height=start_height, start_xy_range=start_xy_range,
+            hole_noise_std=(noise_x, noise_y, noise_yaw), start_height=start_height, start_xy_range=start_xy_range,
             start_yaw_range=start_yaw_range, goal_depth=hole_depth, success_tolerance=success_tolerance,
             success_radius=success_radius, workspace_half_width=workspace_half_width, max_tilt=max_tilt,
         )
@@ -171,12 +172,11 @@ class PegInHoleEnv(gym.Env):
     # --- Gymnasium API -----------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        rng = self.np_random
-        self.true_hole = self.task.sample_hole_pose(rng, self.nominal_hole)
+        start = self.task.sample_episode(self.np_random, self.nominal_hole)
+        self.true_hole = start.hole
         self.robot.set_hole_pose(self.true_hole.position, self.true_hole.yaw)
-        self.robot.seed(int(rng.integers(2**32)))
-        position, quaternion = self.task.sample_start_pose(rng, self.nominal_hole)
-        self.robot.move_to(position, quaternion)
+        self.robot.seed(start.noise_seed)
+        self.robot.move_to(start.position, start.quaternion)
         self.robot.tare()
         state = self.robot.read_state()
         self._n_primitives = 0

@@ -10,7 +10,6 @@ Typical use, with ``peg-robot-server`` running beside the arm::
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -26,24 +25,10 @@ from peg_envs.primitives import (
     validate_action,
 )
 from peg_envs.robots.base import Robot, ToolState
-from peg_envs.task import HolePose, PegTask
+from peg_envs.task import EpisodeStart, HolePose, PegTask
 
-
-@dataclass(frozen=True)
-class ResetSample:
-    """What :meth:`PegRealEnv.reset` drew from its seed, in the sim env's order.
-
-    :param hole: a hole pose drawn as the sim draws its true hole; a real cell does not use it (its hole is
-        where it is), a digital twin places its simulated hole there
-    :param noise_seed: the seed the sim env gives its robot's sensor noise
-    :param position: start position of the tool (m)
-    :param quaternion: start orientation of the tool ``(w, x, y, z)``
-    """
-
-    hole: HolePose
-    noise_seed: int
-    position: np.ndarray
-    quaternion: np.ndarray
+#: what :meth:`PegRealEnv.reset` drew from its seed (the name ``reset_hook`` callbacks know it by)
+ResetSample = EpisodeStart
 
 
 def configure_twin(env: PegRealEnv, sample: ResetSample) -> None:
@@ -117,11 +102,12 @@ class PegRealEnv(gym.Env):
         if max_primitives < 1:
             raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
         self._owns_robot = not isinstance(robot, Robot)
-        if self._owns_robot:
+        if isinstance(robot, Robot):
+            self.robot: Any = robot
+        else:
             from peg_envs.robots.remote import RemoteRobot
 
-            robot = RemoteRobot(robot, token=token, timeout=timeout)
-        self.robot: Any = robot
+            self.robot = RemoteRobot(robot, token=token, timeout=timeout)
         self.nominal_hole = HolePose(np.asarray(hole_position, dtype=np.float64), float(hole_yaw))
         self.max_primitives = max_primitives
         self.task = task or PegTask()
@@ -144,16 +130,10 @@ class PegRealEnv(gym.Env):
             return bool(self.success_fn(state, self.nominal_hole))
         return self.depth(state) >= self.task.goal_depth - self.task.success_tolerance
 
-    def _draw(self, rng: np.random.Generator) -> ResetSample:
-        # The draws, in PegInHoleEnv.reset's order, keep one seed's start pose equal in both envs.
-        hole = self.task.sample_hole_pose(rng, self.nominal_hole)
-        noise_seed = int(rng.integers(2**32))
-        position, quaternion = self.task.sample_start_pose(rng, self.nominal_hole)
-        return ResetSample(hole, noise_seed, position, quaternion)
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        sample = self._draw(self.np_random)
+        # The sim env draws from the same function: one seed, one start pose in both.
+        sample = self.task.sample_episode(self.np_random, self.nominal_hole)
         state = self.robot.stop()
         if self.retract:
             top = self.nominal_hole.position[2] + self.task.start_height

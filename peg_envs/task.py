@@ -55,6 +55,23 @@ class HolePose:
 
 
 @dataclass(frozen=True)
+class EpisodeStart:
+    """What one reset draws from its seed, in the one order every env uses (same seed, same episode).
+
+    :param hole: the true hole pose (the sim puts its hole there; a real cell's hole is where it is, and a
+        digital twin places its simulated hole there)
+    :param noise_seed: the seed of the robot's sensor noise
+    :param position: start position of the tool (m)
+    :param quaternion: start orientation of the tool ``(w, x, y, z)``
+    """
+
+    hole: HolePose
+    noise_seed: int
+    position: np.ndarray
+    quaternion: np.ndarray
+
+
+@dataclass(frozen=True)
 class PegTask:
     """Constants of the task (the paper's simulation setup by default).
 
@@ -121,6 +138,13 @@ class PegTask:
         yaw = rng.uniform(-self.start_yaw_range, self.start_yaw_range)
         rel = np.array([xy[0], xy[1], self.start_height])
         return nominal.position + quat_rotate(yaw_quat(nominal.yaw), rel), yaw_quat(nominal.yaw + yaw)
+
+    def sample_episode(self, rng: np.random.Generator, nominal: HolePose) -> EpisodeStart:
+        """True hole pose, sensor-noise seed and start pose, drawn in this order."""
+        hole = self.sample_hole_pose(rng, nominal)
+        noise_seed = int(rng.integers(2**32))
+        position, quaternion = self.sample_start_pose(rng, nominal)
+        return EpisodeStart(hole, noise_seed, position, quaternion)
 
     def workspace(self, nominal: HolePose) -> Workspace:
         h = self.workspace_half_width

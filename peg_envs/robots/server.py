@@ -8,6 +8,7 @@ at a time from a single thread, so the robot is only ever touched from that thre
 from __future__ import annotations
 
 import argparse
+import functools
 import hmac
 import importlib
 import json
@@ -123,7 +124,7 @@ class RobotServer:
             "command_twist": self._command_twist,
             "stop": lambda args: self._result(self.robot.stop()),
             "move_to": self._move_to,
-            **{name: (lambda args, name=name: self._forward(name, args)) for name in _EXTENSIONS},
+            **{name: functools.partial(self._forward, name) for name in _EXTENSIONS},
         }
 
     @property

@@ -27,7 +27,9 @@ class DigitalTwin(Robot):
         self.robot = robot
         self.control_period = robot.control_period
 
-    def configure(self, hole_position: Sequence[float], hole_yaw: float = 0.0, noise_seed: int | None = None) -> ToolState:
+    def configure(
+        self, hole_position: Sequence[float] | np.ndarray, hole_yaw: float = 0.0, noise_seed: int | None = None
+    ) -> ToolState:
         """Place the hole (top-surface centre (m), yaw (rad)) and reseed the sensor noise; resets the physics."""
         position = np.asarray(hole_position, dtype=float)
         if position.shape != (3,) or not np.all(np.isfinite(position)) or not np.isfinite(hole_yaw):
