@@ -9,6 +9,7 @@ import os
 
 import pytest
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
@@ -37,5 +38,5 @@ def test_reaches_a_fraction_of_the_optimal_return(algo, env_cls, timesteps, frac
     exploration = 0.5 if env_cls is HybridBanditEnv else 0.3
     model = algo("MlpPolicy", env_cls(), seed=seed, exploration_fraction=exploration, **FAST)
     model.learn(timesteps)
-    mean_return, _ = evaluate_policy(model, env_cls(), n_eval_episodes=50, deterministic=True)
+    mean_return, _ = evaluate_policy(model, Monitor(env_cls()), n_eval_episodes=50, deterministic=True)
     assert mean_return >= fraction * env_cls.optimal_return
