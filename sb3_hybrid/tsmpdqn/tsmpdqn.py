@@ -12,7 +12,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, polyak_update, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, update_learning_rate
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 from torch.nn import functional as F
 
@@ -32,6 +32,7 @@ from sb3_hybrid.common.spaces import (
     declared_parameter_sizes,
     hybrid_action_layout,
 )
+from sb3_hybrid.common.utils import soft_update
 from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
 
 SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
@@ -400,11 +401,15 @@ class TSMPDQN(OffPolicyAlgorithm):
                 actor_loss = self._actor_loss(replay_data.observations)
                 actor_losses.append(actor_loss.item())
                 self.actor.optimizer.zero_grad()
-                actor_loss.backward()
+                # Only the actor's gradients: autograd then skips the Q-network's weight gradients entirely.
+                actor_loss.backward(inputs=list(self.actor.parameters()))
                 th.nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
                 self.actor.optimizer.step()
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+                soft_update(
+                    [*self.critic.parameters(), *self.actor.parameters()],
+                    [*self.critic_target.parameters(), *self.actor_target.parameters()],
+                    self.tau,
+                )
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
