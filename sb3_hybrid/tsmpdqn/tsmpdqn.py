@@ -372,8 +372,9 @@ class TSMPDQN(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.critic.optimizer])
-        update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(self._current_progress_remaining))
-        self.logger.record("train/actor_learning_rate", self.actor_lr_schedule(self._current_progress_remaining))
+        actor_learning_rate = self.actor_lr_schedule(self._current_progress_remaining)
+        update_learning_rate(self.actor.optimizer, actor_learning_rate)
+        self.logger.record("train/actor_learning_rate", actor_learning_rate)
         target_noise = self.policy_noise if self.target_policy_noise is None else self.target_policy_noise
         assert self.replay_buffer is not None
 
