@@ -18,7 +18,7 @@ from peg_envs.primitives import (
     make_primitive,
     validate_action,
 )
-from peg_envs.task import HolePose, PegTask
+from peg_envs.task import HolePose, PegTask, StepOutcome
 
 ROUND_HOLE_SIZE = 25.36e-3  # m, the paper's round hole
 ROUND_CLEARANCE = 0.1e-3  # m: below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
@@ -181,7 +181,7 @@ class PegInHoleEnv(gym.Env):
         state = self.robot.read_state()
         self._n_primitives = 0
         self._needs_reset = False
-        info = self._info(state, exit_reason="reset", primitive="none", travel=0.0, duration=0.0)
+        info = self._info(StepOutcome(), None, "none")
         if self.render_mode == "human":
             self.render()
         return self.task.observation(state, self.nominal_hole), info
@@ -232,34 +232,20 @@ class PegInHoleEnv(gym.Env):
     def _conclude_step(self, result: PrimitiveResult, primitive_name: str):
         """Count the step; observation, reward, termination and info after ``result`` (every action interface)."""
         self._n_primitives += 1
-        state = result.state
-        unstable = result.exit_reason == "fault"
-        safety = result.exit_reason == "safety"
-        success = not unstable and self.task.is_success(state, self.true_hole)
-        reward = 0.0 if unstable else self.task.reward(state, self.true_hole)
-        terminated = success or unstable or safety
-        truncated = not terminated and self._n_primitives >= self._max_steps
-        self._needs_reset = terminated or truncated
-        info = self._info(state, exit_reason=result.exit_reason, primitive=primitive_name,
-                          travel=result.travel, duration=result.duration, detail=result.detail, success=success,
-                          unstable=unstable, safety=safety)
+        outcome = self.task.outcome(result, self.true_hole)
+        truncated = not outcome.terminated and self._n_primitives >= self._max_steps
+        self._needs_reset = outcome.terminated or truncated
+        info = self._info(outcome, result, primitive_name)
         if self.render_mode == "human":
             self.render()
-        return self.task.observation(state, self.nominal_hole), reward, terminated, truncated, info
+        return self.task.observation(result.state, self.nominal_hole), outcome.reward, outcome.terminated, truncated, info
 
-    def _info(self, state, *, exit_reason: str, primitive: str, travel: float, duration: float, detail: str = "",
-              success: bool = False, unstable: bool = False, safety: bool = False) -> dict[str, Any]:
+    def _info(self, outcome: StepOutcome, result: PrimitiveResult | None, primitive: str) -> dict[str, Any]:
+        # In simulation a robot fault is the physics going unstable.
         return {
-            "is_success": bool(success),
-            "exit_reason": exit_reason,
-            "primitive": primitive,
-            "travel": float(travel),
-            "duration": float(duration),
+            **outcome.info(result, primitive, self._n_primitives),
             "true_hole_pose": self.true_hole.as_array(),
-            "unstable": unstable,
-            "safety_stop": safety,
-            "detail": detail,
-            "n_primitives": self._n_primitives,
+            "unstable": outcome.fault,
         }
 
 

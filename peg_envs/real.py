@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from peg_envs.controller import PrimitiveController
+from peg_envs.controller import PrimitiveController, PrimitiveResult
 from peg_envs.primitives import (
     ACTION_PARAMETER_SIZES,
     PrimitiveConfig,
@@ -25,7 +25,7 @@ from peg_envs.primitives import (
     validate_action,
 )
 from peg_envs.robots.base import Robot, ToolState
-from peg_envs.task import EpisodeStart, HolePose, PegTask
+from peg_envs.task import EpisodeStart, HolePose, PegTask, StepOutcome
 
 #: what :meth:`PegRealEnv.reset` drew from its seed (the name ``reset_hook`` callbacks know it by)
 ResetSample = EpisodeStart
@@ -148,7 +148,7 @@ class PegRealEnv(gym.Env):
         state = self.robot.read_state()
         self._n_primitives = 0
         self._needs_reset = False
-        info = self._info(state, exit_reason="reset", primitive="none", travel=0.0, duration=0.0)
+        info = self._info(StepOutcome(), None, "none", state)
         return self.task.observation(state, self.nominal_hole), info
 
     def step(self, action):
@@ -157,33 +157,15 @@ class PegRealEnv(gym.Env):
         k, params = validate_action(action)
         result = self.controller.run(make_primitive(k, params, self.primitive_config))
         self._n_primitives += 1
-        state = result.state
-        fault = result.exit_reason == "fault"
-        safety = result.exit_reason == "safety"
-        success = not fault and self.is_success(state)
-        terminated = success or fault or safety
-        truncated = not terminated and self._n_primitives >= self.max_primitives
-        self._needs_reset = terminated or truncated
-        reward = 0.0 if fault else self.task.reward(state, self.nominal_hole)
-        info = self._info(state, exit_reason=result.exit_reason, primitive=PrimitiveType(k).name.lower(),
-                          travel=result.travel, duration=result.duration, detail=result.detail, success=success,
-                          fault=fault, safety=safety)
-        return self.task.observation(state, self.nominal_hole), reward, terminated, truncated, info
+        # The true hole is unknown here: reward is measured against the nominal one, success by the cell's test.
+        outcome = self.task.outcome(result, self.nominal_hole, self.is_success)
+        truncated = not outcome.terminated and self._n_primitives >= self.max_primitives
+        self._needs_reset = outcome.terminated or truncated
+        info = self._info(outcome, result, PrimitiveType(k).name.lower(), result.state)
+        return self.task.observation(result.state, self.nominal_hole), outcome.reward, outcome.terminated, truncated, info
 
-    def _info(self, state: ToolState, *, exit_reason: str, primitive: str, travel: float, duration: float,
-              detail: str = "", success: bool = False, fault: bool = False, safety: bool = False) -> dict[str, Any]:
-        return {
-            "is_success": bool(success),
-            "exit_reason": exit_reason,
-            "primitive": primitive,
-            "travel": float(travel),
-            "duration": float(duration),
-            "safety_stop": safety,
-            "fault": fault,
-            "detail": detail,
-            "n_primitives": self._n_primitives,
-            "depth": self.depth(state),
-        }
+    def _info(self, outcome: StepOutcome, result: PrimitiveResult | None, primitive: str, state: ToolState) -> dict[str, Any]:
+        return {**outcome.info(result, primitive, self._n_primitives), "fault": outcome.fault, "depth": self.depth(state)}
 
     def close(self) -> None:
         """Stop the robot; close it if the env opened the connection itself."""

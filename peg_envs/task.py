@@ -29,12 +29,14 @@ at the goal; in mm it underflows to 0 almost everywhere.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from peg_envs.controller import Workspace
+from peg_envs.controller import PrimitiveResult, Workspace
 from peg_envs.robots.base import ToolState
 from peg_envs.rotations import quat_mul, quat_rotate, quat_to_rotvec, yaw_quat
 
@@ -69,6 +71,40 @@ class EpisodeStart:
     noise_seed: int
     position: np.ndarray
     quaternion: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What the end of one primitive means for the episode, the same in the simulated and the real env.
+
+    :param success: the peg is inserted
+    :param reward: the task reward (0 after a fault)
+    :param fault: the robot faulted (in simulation: the physics went unstable)
+    :param safety: the controller stopped on a safety limit
+    """
+
+    success: bool = False
+    reward: float = 0.0
+    fault: bool = False
+    safety: bool = False
+
+    @property
+    def terminated(self) -> bool:
+        """Success, a fault and a safety stop all end the episode."""
+        return self.success or self.fault or self.safety
+
+    def info(self, result: PrimitiveResult | None, primitive: str, n_primitives: int) -> dict[str, Any]:
+        """The ``info`` entries both envs give; ``result`` is ``None`` at reset."""
+        return {
+            "is_success": bool(self.success),
+            "exit_reason": "reset" if result is None else result.exit_reason,
+            "primitive": primitive,
+            "travel": 0.0 if result is None else float(result.travel),
+            "duration": 0.0 if result is None else float(result.duration),
+            "safety_stop": self.safety,
+            "detail": "" if result is None else result.detail,
+            "n_primitives": n_primitives,
+        }
 
 
 @dataclass(frozen=True)
@@ -162,6 +198,21 @@ class PegTask:
 
     def reward(self, state: ToolState, hole: HolePose) -> float:
         return float(10.0 ** (3.0 - self.distance(state, hole)))
+
+    def outcome(
+        self, result: PrimitiveResult, hole: HolePose, is_success: Callable[[ToolState], bool] | None = None
+    ) -> StepOutcome:
+        """Success, reward and the reasons to end the episode after ``result``.
+
+        :param result: how the primitive ended
+        :param hole: the hole reward (and, without ``is_success``, success) is measured against
+        :param is_success: a success test replacing :meth:`is_success` (a real cell's own test)
+        """
+        fault = result.exit_reason == "fault"
+        if fault:
+            return StepOutcome(fault=True)
+        success = is_success(result.state) if is_success is not None else self.is_success(result.state, hole)
+        return StepOutcome(success, self.reward(result.state, hole), safety=result.exit_reason == "safety")
 
     def is_success(self, state: ToolState, hole: HolePose) -> bool:
         """The tip is within ``success_tolerance`` of the goal depth and ``success_radius`` of the hole axis."""
