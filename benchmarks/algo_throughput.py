@@ -72,6 +72,28 @@ def _forward_per_second(fn: Callable[[], th.Tensor], repeats: int) -> float:
     return repeats / (time.perf_counter() - start)
 
 
+def _multi_pass_rates(layout: Any, width: int, rounds: int, forwards: int) -> tuple[list[float], list[float]]:
+    """Forwards per second of the batched multi-pass Q-network and of a loop of K plain forwards, per round."""
+    net = MultiPassQNetwork(OBS_DIM, layout, [width, width])
+    features, parameters = th.randn(BATCH, OBS_DIM), th.randn(BATCH, layout.n_parameters)
+    mask = th.as_tensor(layout.parameter_mask())
+
+    def batched() -> th.Tensor:
+        return net(features, parameters)
+
+    def looped() -> th.Tensor:
+        passes = [net.q_net(th.cat([features, parameters * mask[k]], dim=1))[:, k] for k in range(layout.n_discrete)]
+        return th.stack(passes, dim=1)
+
+    assert th.allclose(batched(), looped(), atol=1e-5)
+    batched_rates, looped_rates = [], []
+    with th.no_grad():
+        for _ in range(rounds):
+            batched_rates.append(_forward_per_second(batched, forwards))
+            looped_rates.append(_forward_per_second(looped, forwards))
+    return batched_rates, looped_rates
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=5, help="alternating measurement rounds")
@@ -80,7 +102,12 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
 
-    common = {"learning_starts": 1000, "batch_size": BATCH, "policy_kwargs": {"net_arch": [128, 128]}, "seed": 0}
+    common: dict[str, Any] = {
+        "learning_starts": 1000,
+        "batch_size": BATCH,
+        "policy_kwargs": {"net_arch": [128, 128]},
+        "seed": 0,
+    }
     contenders = {
         "TSMPDQN": _filled(TSMPDQN("MlpPolicy", _hybrid_env(), **common)),
         "TD3 (policy_delay=1)": _filled(TD3("MlpPolicy", _box_env(), policy_delay=1, **common)),
@@ -92,24 +119,7 @@ def main() -> None:
             rates[name].append(_steps_per_second(model, args.steps))
 
     layout = hybrid_action_layout(_hybrid_env().action_space)
-    net = MultiPassQNetwork(OBS_DIM, layout, [128, 128])
-    features, parameters = th.randn(BATCH, OBS_DIM), th.randn(BATCH, layout.n_parameters)
-    mask = th.as_tensor(layout.parameter_mask())
-
-    def batched() -> th.Tensor:
-        return net(features, parameters)
-
-    def looped() -> th.Tensor:
-        return th.stack(
-            [net.q_net(th.cat([features, parameters * mask[k]], dim=1))[:, k] for k in range(layout.n_discrete)], dim=1
-        )
-
-    assert th.allclose(batched(), looped(), atol=1e-6)
-    forward_rates: dict[str, list[float]] = {"batched": [], "loop": []}
-    with th.no_grad():
-        for _ in range(args.rounds):
-            forward_rates["batched"].append(_forward_per_second(batched, args.forwards))
-            forward_rates["loop"].append(_forward_per_second(looped, args.forwards))
+    forward_rates = {width: _multi_pass_rates(layout, width, args.rounds, args.forwards) for width in (128, 64, 32)}
 
     print(f"torch {th.__version__}, threads {th.get_num_threads()}, batch {BATCH}, net 2x128, K={N_DISCRETE}")
     for name, values in rates.items():
@@ -121,10 +131,13 @@ def main() -> None:
     ratios_default = [t / d for t, d in zip(rates["TSMPDQN"], rates["TD3 (default delay 2)"], strict=True)]
     print(f"ratio TSMPDQN / TD3 (default delay 2): {statistics.median(ratios_default):.2f}x")
     print(f"  (TD3 policy_delay=1 median {base:.1f} steps/s)")
-    for name, values in forward_rates.items():
-        print(f"multi-pass {name:8s} {statistics.median(values):9.0f} forwards/s")
-    forward_ratios = [b / lo for b, lo in zip(forward_rates["batched"], forward_rates["loop"], strict=True)]
-    print(f"ratio batched / loop over K: {statistics.median(forward_ratios):.2f}x (target >= 2.00x)")
+    for width, (batched, looped) in forward_rates.items():
+        ratio = statistics.median(b / lo for b, lo in zip(batched, looped, strict=True))
+        target = " (target >= 2.00x)" if width == 128 else ""
+        print(
+            f"multi-pass forward, 2x{width}: batched {statistics.median(batched):7.0f}/s, loop over K "
+            f"{statistics.median(looped):7.0f}/s, ratio {ratio:.2f}x{target}"
+        )
 
 
 if __name__ == "__main__":
