@@ -1,3 +1,4 @@
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -184,3 +185,31 @@ def test_custom_box_bounds_are_scaled_for_the_buffer():
     model.learn(50)
     assert np.abs(model.replay_buffer.actions[:50, 0, 1]).max() <= 1.0
     assert np.abs(model.replay_buffer.actions[:50, 0, 1]).max() > 0.5
+
+
+def test_layout_is_read_or_inferred_through_subproc_vec_env():
+    class NoAttribute(gym.Env):
+        observation_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        action_space = spaces.Tuple((spaces.Discrete(2), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)))
+
+    for env_cls, expected in ((NoAttribute, (2, 2)), (HybridBanditEnv, (1, 2, 0))):
+        env = SubprocVecEnv([env_cls, env_cls])
+        try:
+            assert TSMPDQN("MlpPolicy", env).layout.parameter_sizes == expected
+            assert env.get_attr("observation_space")  # the workers survived the look-up
+        finally:
+            env.close()
+
+
+def test_shared_features_extractor_is_soft_updated_once_and_clipped_on_critic_gradients():
+    model = TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_kwargs={"share_features_extractor": True}, tau=0.5, seed=0)
+    trained = {id(p) for p in model._critic_trained_parameters()}
+    assert not any(id(p) in trained for p in model.actor.features_extractor.parameters())
+    targets = [*model.critic_target.parameters(), *model.actor_target.parameters()]
+    with th.no_grad():
+        for p in [*model.critic.parameters(), *model.actor.parameters()]:
+            p.fill_(1.0)
+        for p in targets:
+            p.fill_(0.0)
+    model._update_targets()
+    assert all(th.allclose(p, th.full_like(p, 0.5)) for p in targets)  # each target moved by tau once

@@ -161,12 +161,11 @@ def declared_parameter_sizes(env: Any) -> tuple[int, ...] | None:
     """
     if env is None:
         return None
-    get_attr = getattr(env, "get_attr", None)
-    if callable(get_attr) and hasattr(env, "num_envs"):  # an SB3 VecEnv
-        try:
-            values = get_attr(LAYOUT_ATTRIBUTE)
-        except AttributeError:
+    if hasattr(env, "num_envs") and hasattr(env, "has_attr"):  # an SB3 VecEnv
+        # has_attr first: a missing attribute read through get_attr kills SubprocVecEnv's workers.
+        if not env.has_attr(LAYOUT_ATTRIBUTE):
             return None
+        values = env.get_attr(LAYOUT_ATTRIBUTE)
         declared = {tuple(int(s) for s in v) for v in values if v is not None}
         if len(declared) > 1:
             raise HybridActionSpaceError(f"The envs of one VecEnv declare different `{LAYOUT_ATTRIBUTE}`: {declared}")

@@ -20,4 +20,5 @@ def soft_update(parameters: Sequence[th.Tensor], target_parameters: Sequence[th.
     """
     if len(parameters) != len(target_parameters):
         raise ValueError(f"{len(parameters)} source tensors but {len(target_parameters)} targets")
-    th._foreach_lerp_(list(target_parameters), list(parameters), tau)
+    if parameters:
+        th._foreach_lerp_(list(target_parameters), list(parameters), tau)

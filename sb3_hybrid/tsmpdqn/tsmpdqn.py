@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -12,7 +13,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, get_parameters_by_name, update_learning_rate
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 from torch.nn import functional as F
 
@@ -250,6 +251,11 @@ class TSMPDQN(OffPolicyAlgorithm):
             else:
                 self.replay_buffer_class = HybridReplayBuffer
         else:
+            if self.n_steps > 1:
+                warnings.warn(
+                    f"n_steps={self.n_steps} is ignored with a custom replay_buffer_class (as in SB3): pass "
+                    f'replay_buffer_kwargs={{"n_steps": {self.n_steps}, "gamma": {self.gamma}}} to a n-step buffer'
+                )
             self.replay_buffer_class = hybrid_buffer_class(self.replay_buffer_class)
 
         if self.replay_buffer is None:
@@ -279,11 +285,32 @@ class TSMPDQN(OffPolicyAlgorithm):
         )
         self.policy.parameter_noise_std = self.policy_noise
 
+    def _critic_trained_parameters(self) -> list[th.Tensor]:
+        return [p for group in self.critic.optimizer.param_groups for p in group["params"]]
+
+    def _update_targets(self) -> None:
+        pairs = {
+            id(target): (source, target)
+            for source_net, target_net in ((self.critic, self.critic_target), (self.actor, self.actor_target))
+            for source, target in zip(source_net.parameters(), target_net.parameters(), strict=True)
+        }
+        # Keyed by target: a features extractor shared by actor and critic is averaged once, not twice.
+        sources, targets = zip(*pairs.values(), strict=True)
+        soft_update(sources, targets, self.tau)
+        # Running statistics (batch norm) are copied, as SB3's TD3 does.
+        soft_update(self._batch_norm_stats, self._batch_norm_stats_target, 1.0)
+
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
         self.actor_target = self.policy.actor_target
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
+        self._batch_norm_stats = get_parameters_by_name(self.critic, ["running_"]) + get_parameters_by_name(
+            self.actor, ["running_"]
+        )
+        self._batch_norm_stats_target = get_parameters_by_name(self.critic_target, ["running_"]) + get_parameters_by_name(
+            self.actor_target, ["running_"]
+        )
 
     def _policy_noise_at(self, episode: int) -> float:
         if self.policy_noise_decay_episodes <= 0:
@@ -357,7 +384,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         (grad,) = th.autograd.grad(q_sum, detached)
         bounded = parameters.detach()
         grad = th.where(grad > 0, grad * (1.0 - bounded) / 2.0, grad * (bounded + 1.0) / 2.0)
-        return -(grad * parameters).sum(dim=1).mean()
+        # grad already carries the batch mean of q_sum: sum here, or the step shrinks with the batch size.
+        return -(grad * parameters).sum()
 
     @th.no_grad()
     def _q_target(
@@ -395,7 +423,8 @@ class TSMPDQN(OffPolicyAlgorithm):
             mean_qs.append(current_q[0].mean().item())
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
-            th.nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+            # The optimizer's own parameters: a features extractor shared with the actor holds the actor's gradients.
+            th.nn.utils.clip_grad_norm_(self._critic_trained_parameters(), self.max_grad_norm)
             self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
@@ -406,11 +435,7 @@ class TSMPDQN(OffPolicyAlgorithm):
                 actor_loss.backward(inputs=list(self.actor.parameters()))
                 th.nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
                 self.actor.optimizer.step()
-                soft_update(
-                    [*self.critic.parameters(), *self.actor.parameters()],
-                    [*self.critic_target.parameters(), *self.actor_target.parameters()],
-                    self.tau,
-                )
+                self._update_targets()
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
@@ -438,7 +463,15 @@ class TSMPDQN(OffPolicyAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+        return [
+            *super()._excluded_save_params(),
+            "actor",
+            "critic",
+            "actor_target",
+            "critic_target",
+            "_batch_norm_stats",
+            "_batch_norm_stats_target",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
