@@ -55,7 +55,9 @@ class PegInHoleEnv(gym.Env):
     the tip (N cm); see :mod:`peg_envs.task`.
 
     **Reward** ``10 ** (3 - d)``, ``d`` the distance in cm from the tip to the goal (the true hole's axis at
-    its bottom): about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable.
+    its bottom): about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. On the
+    successful step it is multiplied by ``1 +`` the primitives left in the budget (``success_reward_to_go``):
+    the episode ends there, and without that credit hovering short of the goal would pay more than inserting.
 
     **Termination** on success (the tip within ``success_tolerance`` of the hole bottom and within
     ``success_radius`` of its axis), on a safety stop, or when the simulation goes unstable (NaN state,
@@ -83,6 +85,8 @@ class PegInHoleEnv(gym.Env):
     :param start_yaw_range: half-width of the uniform reset range of yaw (rad)
     :param success_tolerance: success height tolerance above the hole bottom (m)
     :param success_radius: success distance tolerance from the hole axis (m)
+    :param success_reward_to_go: on success, the last reward counts the goal reward for every primitive left
+        (see :class:`~peg_envs.task.PegTask`); ``False`` gives the paper's reward alone
     :param v_max: translation speed at parameter norm 1 (m/s)
     :param w_max: rotation speed at parameter norm 1 (rad/s)
     :param translation_limit: travel limit of translation and insertion (m)
@@ -121,6 +125,7 @@ class PegInHoleEnv(gym.Env):
         start_yaw_range: float = math.radians(10.0),
         success_tolerance: float = 0.002,
         success_radius: float = 0.003,
+        success_reward_to_go: bool = True,
         v_max: float = 0.005,
         w_max: float = 0.1,
         translation_limit: float = 0.025,
@@ -150,7 +155,8 @@ class PegInHoleEnv(gym.Env):
         self.task = PegTask(
             hole_noise_std=(noise_x, noise_y, noise_yaw), start_height=start_height, start_xy_range=start_xy_range,
             start_yaw_range=start_yaw_range, goal_depth=hole_depth, success_tolerance=success_tolerance,
-            success_radius=success_radius, workspace_half_width=workspace_half_width, max_tilt=max_tilt,
+            success_radius=success_radius, success_reward_to_go=success_reward_to_go,
+            workspace_half_width=workspace_half_width, max_tilt=max_tilt,
         )
         self.primitive_config = PrimitiveConfig(
             v_max=v_max, w_max=w_max, translation_limit=translation_limit, rotation_limit=rotation_limit,
@@ -232,7 +238,7 @@ class PegInHoleEnv(gym.Env):
     def _conclude_step(self, result: PrimitiveResult, primitive_name: str):
         """Count the step; observation, reward, termination and info after ``result`` (every action interface)."""
         self._n_primitives += 1
-        outcome = self.task.outcome(result, self.true_hole)
+        outcome = self.task.outcome(result, self.true_hole, steps_left=self._max_steps - self._n_primitives)
         truncated = not outcome.terminated and self._n_primitives >= self._max_steps
         self._needs_reset = outcome.terminated or truncated
         info = self._info(outcome, result, primitive_name)

@@ -45,7 +45,8 @@ class PegRealEnv(gym.Env):
 
     * The hole pose is only the configured **nominal** pose; the observation is relative to it, as in the sim.
     * **Reward** ``10 ** (3 - d)`` measures ``d`` (cm) to the goal under the *nominal* hole (the true one is
-      unknown), so it is an estimate, not the sim's reward.
+      unknown), so it is an estimate, not the sim's reward; on success it counts the primitives left, as in
+      the sim (``PegTask.success_reward_to_go``).
     * **Success**: the tip is at least ``goal_depth - success_tolerance`` below the nominal top surface along
       the hole axis (the plate around the hole stops a peg that is not in it), or ``success_fn(state, nominal)``
       if given (e.g. a switch at the hole's bottom).
@@ -158,7 +159,9 @@ class PegRealEnv(gym.Env):
         result = self.controller.run(make_primitive(k, params, self.primitive_config))
         self._n_primitives += 1
         # The true hole is unknown here: reward is measured against the nominal one, success by the cell's test.
-        outcome = self.task.outcome(result, self.nominal_hole, self.is_success)
+        outcome = self.task.outcome(
+            result, self.nominal_hole, self.is_success, steps_left=self.max_primitives - self._n_primitives
+        )
         truncated = not outcome.terminated and self._n_primitives >= self.max_primitives
         self._needs_reset = outcome.terminated or truncated
         info = self._info(outcome, result, PrimitiveType(k).name.lower(), result.state)

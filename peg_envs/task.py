@@ -123,6 +123,10 @@ class PegTask:
     :param workspace_height: top of the workspace above the nominal top surface (m)
     :param workspace_depth: bottom of the workspace below the nominal top surface (m)
     :param max_tilt: largest tilt of the peg from vertical before a safety stop (rad)
+    :param success_reward_to_go: on success the episode ends, and its last reward counts the goal reward once
+        for every primitive left in the budget, as if the peg stayed at the goal until truncation. Without
+        it, ending early forfeits the per-primitive reward, and hovering short of the bottom (about 300 per
+        primitive at 5 mm) out-earns inserting (1000 once): a measured TS-MP-DQN run learned exactly that.
     """
 
     hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
@@ -137,6 +141,7 @@ class PegTask:
     workspace_height: float = 0.06
     workspace_depth: float = 0.04
     max_tilt: float = math.radians(20.0)
+    success_reward_to_go: bool = True
 
     # --- spaces and observation ------------------------------------------------------------------------------
     @staticmethod
@@ -200,19 +205,27 @@ class PegTask:
         return float(10.0 ** (3.0 - self.distance(state, hole)))
 
     def outcome(
-        self, result: PrimitiveResult, hole: HolePose, is_success: Callable[[ToolState], bool] | None = None
+        self,
+        result: PrimitiveResult,
+        hole: HolePose,
+        is_success: Callable[[ToolState], bool] | None = None,
+        steps_left: int = 0,
     ) -> StepOutcome:
         """Success, reward and the reasons to end the episode after ``result``.
 
         :param result: how the primitive ended
         :param hole: the hole reward (and, without ``is_success``, success) is measured against
         :param is_success: a success test replacing :meth:`is_success` (a real cell's own test)
+        :param steps_left: steps left in the episode's budget after this one (see ``success_reward_to_go``)
         """
         fault = result.exit_reason == "fault"
         if fault:
             return StepOutcome(fault=True)
         success = is_success(result.state) if is_success is not None else self.is_success(result.state, hole)
-        return StepOutcome(success, self.reward(result.state, hole), safety=result.exit_reason == "safety")
+        reward = self.reward(result.state, hole)
+        if success and self.success_reward_to_go:
+            reward *= 1 + steps_left
+        return StepOutcome(success, reward, safety=result.exit_reason == "safety")
 
     def is_success(self, state: ToolState, hole: HolePose) -> bool:
         """The tip is within ``success_tolerance`` of the goal depth and ``success_radius`` of the hole axis."""

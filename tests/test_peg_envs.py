@@ -157,7 +157,15 @@ def test_aligned_insertion_reaches_the_bottom_and_succeeds():
     obs, reward, terminated, truncated, info = env.step(insertion(5.0))
     assert info["exit_reason"] == "force" and info["is_success"] and terminated and not truncated
     assert obs[2] == pytest.approx(-2.0, abs=0.02)  # tip at the bottom, 20 mm below the top surface
-    assert reward > 900.0
+    # goal reward for this primitive and the 19 left in the budget: inserting pays more than hovering near
+    assert reward > 900.0 * 20
+
+
+def test_success_without_reward_to_go_pays_the_goal_reward_once():
+    env = gym.make("PegSquare-v0", start_height=0.004, success_reward_to_go=False, **ALIGNED).unwrapped
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step(insertion(5.0))
+    assert info["is_success"] and terminated and 900.0 < reward <= 1000.0
 
 
 def test_insertion_with_the_yaw_off_by_four_degrees_jams():
@@ -268,7 +276,7 @@ def test_observations_stay_in_the_space_under_random_actions(env_id):
         while not done:
             obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
             assert env.observation_space.contains(obs), obs
-            assert np.isfinite(reward) and 0.0 <= reward <= 1000.0
+            assert np.isfinite(reward) and 0.0 <= reward <= 1000.0 * env.unwrapped.max_primitives
             assert info["exit_reason"] in {"force", "travel", "timeout", "safety", "fault", "no_motion"}
             done = terminated or truncated
 
