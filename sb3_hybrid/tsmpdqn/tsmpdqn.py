@@ -212,6 +212,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         # Current values of the two exploration schedules, updated after every env step.
         self.exploration_rate = exploration_initial_eps
         self.policy_noise = policy_noise_initial
+        #: while True, ``train`` leaves the Q-networks and their targets untouched (no gradient step, no soft
+        #: update) and trains the actor alone against the frozen Q_1: the first phase of :func:`sb3_hybrid.fine_tune`
+        self.critics_frozen = False
 
         if _init_setup_model:
             self._setup_model()
@@ -289,9 +292,12 @@ class TSMPDQN(OffPolicyAlgorithm):
         return [p for group in self.critic.optimizer.param_groups for p in group["params"]]
 
     def _update_targets(self) -> None:
+        networks = [(self.actor, self.actor_target)]
+        if not self.critics_frozen:
+            networks.insert(0, (self.critic, self.critic_target))
         pairs = {
             id(target): (source, target)
-            for source_net, target_net in ((self.critic, self.critic_target), (self.actor, self.actor_target))
+            for source_net, target_net in networks
             for source, target in zip(source_net.parameters(), target_net.parameters(), strict=True)
         }
         # Keyed by target: a features extractor shared by actor and critic is averaged once, not twice.
@@ -413,19 +419,19 @@ class TSMPDQN(OffPolicyAlgorithm):
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
             discrete, parameters = split_buffer_actions(replay_data.actions)
 
-            target_q = self._q_target(
-                replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
-            )
-
-            current_q = self.critic.forward_taken(replay_data.observations, parameters, discrete)
-            critic_loss = th.stack([F.mse_loss(q, target_q) for q in current_q]).sum()
-            critic_losses.append(critic_loss.item())
-            mean_qs.append(current_q[0].mean().item())
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            # The optimizer's own parameters: a features extractor shared with the actor holds the actor's gradients.
-            th.nn.utils.clip_grad_norm_(self._critic_trained_parameters(), self.max_grad_norm)
-            self.critic.optimizer.step()
+            if not self.critics_frozen:
+                target_q = self._q_target(
+                    replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
+                )
+                current_q = self.critic.forward_taken(replay_data.observations, parameters, discrete)
+                critic_loss = th.stack([F.mse_loss(q, target_q) for q in current_q]).sum()
+                critic_losses.append(critic_loss.item())
+                mean_qs.append(current_q[0].mean().item())
+                self.critic.optimizer.zero_grad()
+                critic_loss.backward()
+                # The optimizer's own parameters: a features extractor shared with the actor holds the actor's gradients.
+                th.nn.utils.clip_grad_norm_(self._critic_trained_parameters(), self.max_grad_norm)
+                self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
                 actor_loss = self._actor_loss(replay_data.observations)
@@ -438,8 +444,9 @@ class TSMPDQN(OffPolicyAlgorithm):
                 self._update_targets()
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
-        self.logger.record("train/mean_q", float(np.mean(mean_qs)))
+        if critic_losses:
+            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+            self.logger.record("train/mean_q", float(np.mean(mean_qs)))
         self.logger.record("train/policy_noise", self.policy_noise)
         if actor_losses:
             self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
