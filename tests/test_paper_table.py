@@ -1,0 +1,208 @@
+"""benchmarks/paper_table.py on tiny budgets: CSV layout, resuming, --dry-run, --only, the report, fine-tune cells."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SCRIPT = REPO / "benchmarks" / "paper_table.py"
+TINY = ["--budget", "200", "--trials", "2", "--curve-interval", "100", "--curve-episodes", "1",
+        "--ft-actor-steps", "60", "--ft-critic-steps", "60", "--jobs", "1"]
+CELL = ["--only", "method=tsmpdqn,horizon=10,seed=0"]
+
+
+def _load_module():
+    spec = importlib.util.spec_from_file_location("paper_table", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["paper_table"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+pt = _load_module()
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300, cwd=REPO)
+
+
+def _rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    with open(path, newline="") as handle:
+        reader = csv.DictReader(handle)
+        return list(reader.fieldnames or []), list(reader)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """One tiny training cell (TS-MP-DQN, H = 10, seed 0) through the command line."""
+    results = tmp_path_factory.mktemp("results")
+    done = _run(*TINY, *CELL, "--results-dir", str(results))
+    assert done.returncode == 0, done.stdout + done.stderr
+    return results, done
+
+
+def test_training_cell_writes_rows_model_curves_and_report(trained):
+    results, _ = trained
+    columns, rows = _rows(results / "paper_table.csv")
+    assert columns == list(pt.TABLE_COLUMNS)
+    assert [(r["eval_env"], r["strategy"]) for r in rows] == [
+        ("PegSquare-v0", "scratch"), ("PegTriangle-v0", "direct"), ("PegPentagon-v0", "direct")]
+    for row in rows:
+        assert (row["method"], row["horizon"], row["seed"], row["train_env"]) == ("tsmpdqn", "10", "0", "PegSquare-v0")
+        assert row["trials"] == "2" and row["train_primitives"] == "200"
+        assert 0.0 <= float(row["success_rate"]) <= 1.0
+        assert float(row["wall_s"]) >= 0.0
+        # mean_primitives is per successful trial: empty without one, else within the horizon
+        assert row["mean_primitives"] == "" or 1 <= float(row["mean_primitives"]) <= 10
+    # the training time is charged to the square row, which therefore took longer than an evaluation alone
+    assert float(rows[0]["wall_s"]) > float(rows[1]["wall_s"])
+
+    model = results / "models" / "tsmpdqn_H10_seed0.zip"
+    from sb3_hybrid import TSMPDQN
+
+    assert TSMPDQN.load(model, device="cpu").num_timesteps == 200
+    assert not [p for p in results.rglob("*") if ".tmp-" in p.name]  # temporary names were all renamed
+
+    curve_columns, curve = _rows(results / "learning_curves.csv")
+    assert curve_columns == list(pt.CURVE_COLUMNS)
+    assert [int(r["train_primitives"]) for r in curve] == [0, 100, 200]
+    assert float(curve[-1]["robot_time"]) > float(curve[1]["robot_time"]) > 0.0  # summed info["duration"]
+
+    report = (results / "paper_table.md").read_text()
+    assert "| 10 | TS-MP-DQN | square | scratch |" in report and "| 87.4 |" in report
+    square_line = next(line for line in report.splitlines() if line.startswith("| 10 | TS-MP-DQN | square"))
+    assert "| 1 (missing 1, 2, 3, 4) |" in square_line and ("below the paper" in square_line or "above" in square_line)
+    assert "no runs yet" in next(line for line in report.splitlines() if line.startswith("| 20 | MP-DQN | square"))
+    assert "transferred directly" in report
+    assert (results / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rerun_skips_finished_cell(trained):
+    results, _ = trained
+    before = (results / "paper_table.csv").read_bytes()
+    model_mtime = (results / "models" / "tsmpdqn_H10_seed0.zip").stat().st_mtime_ns
+    again = _run(*TINY, *CELL, "--results-dir", str(results))
+    assert again.returncode == 0, again.stderr
+    assert "1 done" in again.stdout and "tsmpdqn_H10_seed0: done" not in again.stdout.split("cells:")[1]
+    assert (results / "paper_table.csv").read_bytes() == before
+    assert (results / "models" / "tsmpdqn_H10_seed0.zip").stat().st_mtime_ns == model_mtime
+
+
+def test_dry_run_prints_plan_and_trains_nothing(tmp_path):
+    done = _run("--dry-run", "--results-dir", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    for name in ("tsmpdqn_H10_seed0", "discrete_H20_seed4", "continuous_H20_seed0", "mpdqn_H20_seed4_ft_pentagon"):
+        assert name in out
+    assert "continuous_H10" not in out and "tsmpdqn_scaled" not in out  # continuous at H = 20 only; extras on request
+    assert "cells: " in out and "(of 55)" in out and "at --jobs 2" in out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_only_selection():
+    names = {c.name for c in pt.select_cells(["method=tsmpdqn,horizon=20,strategy=scratch"])}
+    assert names == {f"tsmpdqn_H20_seed{s}" for s in range(5)}
+    assert len(pt.select_cells(["horizon=20"])) == 4 * 5 + 20  # the paper's H = 20 cells, not tsmpdqn_scaled
+    assert {c.method for c in pt.select_cells(["method=tsmpdqn_scaled"])} == {"tsmpdqn_scaled"}
+    assert {c.name for c in pt.select_cells(["*_seed3_ft_*"])} == {
+        f"{m}_H20_seed3_ft_{s}" for m in ("tsmpdqn", "mpdqn") for s in ("triangle", "pentagon")}
+    with pytest.raises(ValueError, match="key=value"):
+        pt.select_cells(["algo=tsmpdqn"])
+    with pytest.raises(ValueError, match="selects no cell"):
+        pt.select_cells(["method=continuous,horizon=10"])
+    bad = _run("--dry-run", "--only", "colour=red")
+    assert bad.returncode == 2 and "key=value" in bad.stderr
+    assert _run("--budget", "0", "--dry-run").returncode == 2
+
+
+def test_fine_tune_cells_pending_without_fine_tune(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(pt, "load_fine_tune", lambda: (None, "sb3_hybrid.fine_tune is not importable yet (test)"))
+    assert pt.main(["--dry-run", "--results-dir", str(tmp_path), "--only", "strategy=fine_tune"]) == 0
+    out = capsys.readouterr().out
+    assert "PENDING: sb3_hybrid.fine_tune is not importable yet (test)" in out
+    assert "tsmpdqn_H20_seed0_ft_triangle" in out and "20 pending" in out
+
+
+def test_zoo_files_are_read_as_rl_zoo_reads_them():
+    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+                           ft_actor_steps=1, ft_critic_steps=1)
+    import yaml
+    from torch import nn
+
+    # whatever dqn.yml says (it may be retuned): strings are eval'd as RL Zoo does, the rest passed as written
+    raw = yaml.safe_load((REPO / "hyperparams" / "dqn.yml").read_text())["PegSquareDiscrete-v0"]
+    discrete = pt.zoo_setup(pt.METHODS["discrete"], 10, settings)
+    for key in ("policy_kwargs",):
+        if isinstance(raw.get(key), str):
+            assert discrete.hyperparams[key] == eval(raw[key], {"nn": nn})
+    if isinstance(raw.get("monitor_kwargs"), str):
+        assert discrete.monitor_kwargs == eval(raw["monitor_kwargs"])
+    assert "n_timesteps" not in discrete.hyperparams and "env_kwargs" not in discrete.hyperparams
+    assert discrete.env_kwargs == {**(raw.get("env_kwargs") or {}), "max_primitives": 10}
+    velocity = pt.zoo_setup(pt.METHODS["continuous"], 20, settings)
+    assert velocity.algo_class.__name__ == "SAC" and velocity.env_kwargs["max_primitives"] == 20
+    scaled = pt.zoo_setup(pt.METHODS["tsmpdqn_scaled"], 20, settings)
+    shipped = pt.zoo_setup(pt.METHODS["tsmpdqn"], 20, settings)
+    assert scaled.hyperparams["policy_noise_decay_episodes"] == 30_000 // 20
+    assert shipped.hyperparams["policy_noise_decay_episodes"] == shipped.saved_hyperparams["policy_noise_decay_episodes"]
+    # the continuous budget is the same robot time: steps x step duration = primitives x mean primitive duration
+    steps = settings.steps(pt.METHODS["continuous"], 30_000)
+    assert steps * pt.velocity_step_duration() == pytest.approx(30_000 * pt.PRIMITIVE_DURATION_S, rel=1e-3)
+
+
+def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
+    """A fine-tune cell from the trained square model (with a stand-in for sb3_hybrid.fine_tune, so that this
+    tests the runner, not the algorithm), and a cell that dies half way leaves no row."""
+    import shutil
+
+    results = tmp_path / "results"
+    shutil.copytree(trained[0], results)
+    calls = []
+
+    def fake_fine_tune(model, env, actor_steps, critic_steps, reset_actor=True, **kwargs):
+        calls.append((actor_steps, critic_steps, reset_actor, env.envs[0].unwrapped.spec.id))
+        model.learn(actor_steps + critic_steps)
+        return model
+
+    monkeypatch.setattr(pt, "load_fine_tune", lambda: (fake_fine_tune, ""))
+    monkeypatch.setattr(pt, "_set_one_thread", lambda: None)  # leave this test process's torch threads alone
+    monkeypatch.setattr(pt, "TRANSFER_HORIZON", 10)  # fine-tune the H = 10 model the fixture trained
+    monkeypatch.setattr(pt, "SEEDS", (0,))
+    argv = [*TINY, "--results-dir", str(results)]
+    assert pt.main([*argv, "--only", "tsmpdqn_H10_seed0_ft_triangle"]) == 0
+    assert calls == [(60, 60, True, "PegTriangle-v0")]
+    _, rows = _rows(results / "paper_table.csv")
+    tuned = [r for r in rows if r["strategy"] == "fine_tune"]
+    assert [(r["eval_env"], r["train_env"], r["train_primitives"], r["trials"]) for r in tuned] == [
+        ("PegTriangle-v0", "PegSquare-v0", str(200 + 60 + 60), "2")]
+    assert (results / "models" / "tsmpdqn_H10_seed0_ft_triangle.zip").is_file()
+    assert len(rows) == 4  # the fixture's three rows are kept
+
+    run_trials = pt.run_trials
+    evaluations = []
+
+    def dies_after_the_square(*args, **kwargs):
+        # 3 curve points (0, 100, 200 primitives), the square's 2 trials, then death before the triangle
+        evaluations.append(1)
+        if len(evaluations) == 5:
+            raise RuntimeError("killed in the evaluation")
+        return run_trials(*args, **kwargs)
+
+    monkeypatch.setattr(pt, "run_trials", dies_after_the_square)
+    assert pt.main([*argv, "--only", "method=mpdqn,horizon=10,seed=0"]) == 1
+    _, after = _rows(results / "paper_table.csv")
+    assert after == rows  # no row of the dead cell, not even the square's, nor a curve of it
+    assert {r["method"] for r in _rows(results / "learning_curves.csv")[1]} == {"tsmpdqn"}
+    cell = pt.Cell("mpdqn", 10, 0)
+    settings = pt.Settings(results, 200, 2, 100, 1, 60, 60)
+    done_keys = {pt._table_key(r) for r in after}
+    assert pt.cell_status(cell, settings, done_keys, set(), "") == "todo"  # a rerun trains it again
+    assert "killed in the evaluation" in (results / "logs" / "mpdqn_H10_seed0.log").read_text()
+    assert not [p for p in results.rglob("*") if ".tmp-" in p.name]
