@@ -70,24 +70,27 @@ class HybridBanditEnv(gym.Env):
 class HybridReachEnv(gym.Env):
     """Multi-step reach task where only bootstrapping connects the moves to the final reward.
 
-    A point starts at p uniform in [-1, 1] and must be moved to within ``tolerance`` of 0, then the agent
-    must choose "finish". Moves earn nothing; the reward comes only from the final step.
+    A point starts at p uniform in [-1, 1] and must be moved to within ``tolerance`` of the goal (0 by
+    default), then the agent must choose "finish". Moves earn nothing; the reward comes only from the final
+    step. The goal is not observed: ``HybridReachEnv(goal=0.5)`` is a related task with the same spaces and
+    a shifted goal, the toy counterpart of a different peg hole for transfer-learning tests.
 
     ====================  ==============================================================================
     Observation           ``[p]`` (or ``{"position": [p], "steps_left": [n / max_steps]}`` with
                           ``dict_observation=True``)
     Action                ``Tuple(Discrete(2), Box(-1, 1, (1,)))``, layout ``(1, 0)``:
                           0 = move by ``step_size * x_0``; 1 = finish (no parameters)
-    Reward                finish within tolerance: 1; otherwise 0
+    Reward                finish within tolerance of the goal: 1; otherwise 0
     Termination           on finish; truncation after ``max_steps`` steps
-    Optimal return        1.0 from every start (at most two moves of 0.5 then finish); a uniformly
-                          random policy averages 0.14
+    Optimal return        1.0 from every start with ``|goal| <= 1`` (at most four moves of 0.5 then
+                          finish; two for the default goal); a uniformly random policy averages 0.14
     ====================  ==============================================================================
 
     :param max_steps: steps before truncation
     :param step_size: largest move per step
-    :param tolerance: distance to 0 at which "finish" pays
+    :param tolerance: distance to the goal at which "finish" pays
     :param dict_observation: give a Dict observation (for ``MultiInputPolicy`` tests)
+    :param goal: the position "finish" must be near (unobserved); in [-1, 1] to keep the optimal return 1
     :param render_mode: unused, for the Gymnasium API
     """
 
@@ -102,11 +105,15 @@ class HybridReachEnv(gym.Env):
         tolerance: float = 0.15,
         dict_observation: bool = False,
         render_mode: str | None = None,
+        goal: float = 0.0,
     ):
+        if not -1.0 <= goal <= 1.0:
+            raise ValueError(f"goal must lie in [-1, 1] (the starts' range), got {goal}")
         self.max_steps = max_steps
         self.step_size = step_size
         self.tolerance = tolerance
         self.dict_observation = dict_observation
+        self.goal = float(goal)
         self.render_mode = render_mode
         position_space = spaces.Box(-2.0, 2.0, (1,), dtype=np.float32)
         if dict_observation:
@@ -140,7 +147,7 @@ class HybridReachEnv(gym.Env):
             self._position = float(np.clip(self._position + self.step_size * float(x[0]), -2.0, 2.0))
         else:
             terminated = True
-            reward = 1.0 if abs(self._position) < self.tolerance else 0.0
+            reward = 1.0 if abs(self._position - self.goal) < self.tolerance else 0.0
         truncated = not terminated and self._steps >= self.max_steps
         return self._observation(), reward, terminated, truncated, {"is_success": reward > 0}
 

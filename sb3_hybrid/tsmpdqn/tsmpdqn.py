@@ -110,6 +110,10 @@ class TSMPDQN(OffPolicyAlgorithm):
     :param verbose: verbosity level: 0 no output, 1 info, 2 debug
     :param seed: seed for the pseudo random generators
     :param device: device (cpu, cuda, ...) on which the code should be run
+    :param fine_tune_actor_steps: when > 0 on a trained model, the next ``learn(n)`` is the paper's second
+        transfer strategy, :func:`sb3_hybrid.fine_tune` with ``n - fine_tune_actor_steps`` critic steps (its
+        first ``fine_tune_actor_steps`` env steps train a fresh actor against frozen Q-networks); it is reset
+        to 0 when that run starts. Meant for RL Zoo, which loads ``-i model.zip`` with the hyperparameters
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
@@ -163,6 +167,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
+        fine_tune_actor_steps: int = 0,
         _init_setup_model: bool = True,
     ):
         super().__init__(
@@ -215,6 +220,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         #: while True, ``train`` leaves the Q-networks and their targets untouched (no gradient step, no soft
         #: update) and trains the actor alone against the frozen Q_1: the first phase of :func:`sb3_hybrid.fine_tune`
         self.critics_frozen = False
+        self.fine_tune_actor_steps = fine_tune_actor_steps
+        #: ``num_timesteps`` after which a fine-tuning run unfreezes the critics (``None``: no such run pending);
+        #: saved with the model, so that a run saved in its actor-only phase resumes correctly
+        self._critics_unfreeze_at: int | None = None
 
         if _init_setup_model:
             self._setup_model()
@@ -460,9 +469,29 @@ class TSMPDQN(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfTSMPDQN:
+        # Imported here: sb3_hybrid.transfer imports this module.
+        from sb3_hybrid.transfer import fine_tune, fine_tune_actor_steps, with_critics_unfreeze
+
+        if self.fine_tune_actor_steps:
+            # RL Zoo's route (``-i model.zip -params fine_tune_actor_steps:N``): the zoo only loads and calls learn.
+            actor_steps = fine_tune_actor_steps(self, total_timesteps)
+            # Consumed now, so that the saved model and any later learn() continue plainly.
+            self.fine_tune_actor_steps = 0
+            assert self.env is not None, "learn() needs an environment"
+            return fine_tune(
+                self,
+                self.env,
+                actor_steps,
+                total_timesteps - actor_steps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
         return super().learn(
             total_timesteps=total_timesteps,
-            callback=callback,
+            callback=with_critics_unfreeze(self, callback, reset_num_timesteps),
             log_interval=log_interval,
             tb_log_name=tb_log_name or type(self).__name__,
             reset_num_timesteps=reset_num_timesteps,
