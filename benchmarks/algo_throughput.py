@@ -1,12 +1,14 @@
-"""Gradient steps per second of TSMPDQN against SB3's TD3, and the batched multi-pass forward against a loop.
+"""Gradient steps per second of TSMPDQN and MPDQN against SB3's TD3, and the batched multi-pass forward against a loop.
 
-Both algorithms get the same networks (2 x 128 ReLU), batch (128), one torch thread and the same
+All algorithms get the same networks (2 x 128 ReLU), batch (128), one torch thread and the same
 process; their replay buffers are filled with the same number of random transitions first, then
-``train()`` is timed alone. Rounds alternate between the contenders so that machine noise hits both;
-the printed ratios are medians over rounds. Targets: TSMPDQN >= 0.7x TD3 (at equal policy delay);
-batched multi-pass >= 2x the Python loop over K at K = 3, batch 128.
+``train()`` is timed alone. Rounds alternate between the contenders so that machine noise hits all of
+them; the printed ratios are medians over rounds of per-round ratios. Targets: TSMPDQN >= 1.0x and
+MPDQN >= 1.3x TD3 at equal policy delay (1). The multi-pass forward of one Q-network (all K passes in one
+batched call) is also timed against a Python loop over K, for the record.
 
-Usage: ``python benchmarks/algo_throughput.py [--rounds 5] [--steps 300]``
+Usage: ``python benchmarks/algo_throughput.py [--rounds 20] [--steps 100]`` (the machine's noise is large: many short
+rounds, each contender timed in every round, the order rotating between rounds).
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import TD3
 
-from sb3_hybrid import TSMPDQN
-from sb3_hybrid.common.policies import MultiPassQNetwork
+from sb3_hybrid import MPDQN, TSMPDQN
+from sb3_hybrid.common.policies import MultiPassQEnsemble
 from sb3_hybrid.common.spaces import hybrid_action_layout
 
 OBS_DIM, N_DISCRETE, PARAMS_PER_ACTION, BATCH = 18, 3, 3, 128
@@ -74,15 +76,15 @@ def _forward_per_second(fn: Callable[[], th.Tensor], repeats: int) -> float:
 
 def _multi_pass_rates(layout: Any, width: int, rounds: int, forwards: int) -> tuple[list[float], list[float]]:
     """Forwards per second of the batched multi-pass Q-network and of a loop of K plain forwards, per round."""
-    net = MultiPassQNetwork(OBS_DIM, layout, [width, width])
+    net = MultiPassQEnsemble(OBS_DIM, layout, [width, width])
     features, parameters = th.randn(BATCH, OBS_DIM), th.randn(BATCH, layout.n_parameters)
     mask = th.as_tensor(layout.parameter_mask())
 
     def batched() -> th.Tensor:
-        return net(features, parameters)
+        return net(features, parameters)[0]
 
     def looped() -> th.Tensor:
-        passes = [net.q_net(th.cat([features, parameters * mask[k]], dim=1))[:, k] for k in range(layout.n_discrete)]
+        passes = [net.joint_pass(features, parameters * mask[k])[0, :, k] for k in range(layout.n_discrete)]
         return th.stack(passes, dim=1)
 
     assert th.allclose(batched(), looped(), atol=1e-5)
@@ -96,8 +98,8 @@ def _multi_pass_rates(layout: Any, width: int, rounds: int, forwards: int) -> tu
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--rounds", type=int, default=5, help="alternating measurement rounds")
-    parser.add_argument("--steps", type=int, default=300, help="gradient steps per round and contender")
+    parser.add_argument("--rounds", type=int, default=20, help="alternating measurement rounds")
+    parser.add_argument("--steps", type=int, default=100, help="gradient steps per round and contender")
     parser.add_argument("--forwards", type=int, default=2000, help="forward passes per round in the multi-pass test")
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -110,13 +112,19 @@ def main() -> None:
     }
     contenders = {
         "TSMPDQN": _filled(TSMPDQN("MlpPolicy", _hybrid_env(), **common)),
+        "MPDQN": _filled(MPDQN("MlpPolicy", _hybrid_env(), **common)),
         "TD3 (policy_delay=1)": _filled(TD3("MlpPolicy", _box_env(), policy_delay=1, **common)),
         "TD3 (default delay 2)": _filled(TD3("MlpPolicy", _box_env(), **common)),
     }
     rates: dict[str, list[float]] = {name: [] for name in contenders}
-    for _ in range(args.rounds):
-        for name, model in contenders.items():
-            rates[name].append(_steps_per_second(model, args.steps))
+    names = list(contenders)
+    for name in names:  # warm-up: first calls allocate
+        contenders[name].train(gradient_steps=10, batch_size=BATCH)
+    for round_index in range(args.rounds):
+        # Rotate the order, so that no contender always runs right after the same neighbour.
+        shift = round_index % len(names)
+        for name in names[shift:] + names[:shift]:
+            rates[name].append(_steps_per_second(contenders[name], args.steps))
 
     layout = hybrid_action_layout(_hybrid_env().action_space)
     forward_rates = {width: _multi_pass_rates(layout, width, args.rounds, args.forwards) for width in (128, 64, 32)}
@@ -126,14 +134,17 @@ def main() -> None:
         rounds = ", ".join(f"{v:.0f}" for v in values)
         print(f"{name:24s} {statistics.median(values):8.1f} gradient steps/s (rounds: {rounds})")
     base = statistics.median(rates["TD3 (policy_delay=1)"])
-    ratios = [t / d for t, d in zip(rates["TSMPDQN"], rates["TD3 (policy_delay=1)"], strict=True)]
-    print(f"ratio TSMPDQN / TD3 (policy_delay=1): {statistics.median(ratios):.2f}x (target >= 0.70x)")
+    for name, target in (("TSMPDQN", 1.0), ("MPDQN", 1.3)):
+        ratios = [a / b for a, b in zip(rates[name], rates["TD3 (policy_delay=1)"], strict=True)]
+        ratio = statistics.median(ratios)
+        verdict = "met" if ratio >= target else "MISSED"
+        print(f"ratio {name} / TD3 (policy_delay=1): {ratio:.2f}x (target >= {target:.2f}x: {verdict})")
     ratios_default = [t / d for t, d in zip(rates["TSMPDQN"], rates["TD3 (default delay 2)"], strict=True)]
     print(f"ratio TSMPDQN / TD3 (default delay 2): {statistics.median(ratios_default):.2f}x")
     print(f"  (TD3 policy_delay=1 median {base:.1f} steps/s)")
     for width, (batched, looped) in forward_rates.items():
         ratio = statistics.median(b / lo for b, lo in zip(batched, looped, strict=True))
-        target = " (target >= 2.00x)" if width == 128 else ""
+        target = ""
         print(
             f"multi-pass forward, 2x{width}: batched {statistics.median(batched):7.0f}/s, loop over K "
             f"{statistics.median(looped):7.0f}/s, ratio {ratio:.2f}x{target}"

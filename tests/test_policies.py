@@ -2,61 +2,150 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.torch_layers import create_mlp
 
 from sb3_hybrid import PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
-from sb3_hybrid.common.policies import MultiPassQNetwork
+from sb3_hybrid.common.policies import MultiPassQEnsemble
 from sb3_hybrid.common.spaces import hybrid_action_layout
 
 SPACE = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (9,), dtype=np.float32)))
 LAYOUT = hybrid_action_layout(SPACE, (4, 4, 1))
+OWNED = th.as_tensor(LAYOUT.parameter_mask()).bool()
 
 
-def q_jacobian(net: MultiPassQNetwork, features: th.Tensor, x: th.Tensor) -> th.Tensor:
-    """d Q_k / d x_j for one sample: shape (K, P)."""
-    return th.autograd.functional.jacobian(lambda params: net(features, params.unsqueeze(0))[0], x)
+def q_jacobian(net: MultiPassQEnsemble, features: th.Tensor, x: th.Tensor, index: int = 0) -> th.Tensor:
+    """d Q_k / d x_j of network ``index`` for one sample: shape (K, P)."""
+    return th.autograd.functional.jacobian(lambda params: net(features, params.unsqueeze(0))[index, 0], x)
 
 
-def test_multi_pass_q_k_depends_on_x_k_alone():
+@pytest.mark.parametrize("n_networks", [1, 2])
+def test_multi_pass_q_k_depends_on_x_k_alone(n_networks):
     th.manual_seed(0)
-    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[32, 32])
-    jac = q_jacobian(net, th.randn(1, 5), th.randn(9))
-    owned = th.as_tensor(LAYOUT.parameter_mask()).bool()
-    assert th.all(jac[~owned] == 0.0)
-    assert th.all(jac[owned].abs() > 0.0)  # and it does depend on its own parameters
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[32, 32], n_networks=n_networks)
+    for index in range(n_networks):
+        jac = q_jacobian(net, th.randn(1, 5), th.randn(9), index)
+        assert th.all(jac[~OWNED] == 0.0)
+        assert th.all(jac[OWNED].abs() > 0.0)  # and it does depend on its own parameters
 
 
 def test_single_pass_p_dqn_lacks_the_property():
     th.manual_seed(0)
-    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[32, 32], multi_pass=False)
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[32, 32], multi_pass=False)
     jac = q_jacobian(net, th.randn(1, 5), th.randn(9))
-    owned = th.as_tensor(LAYOUT.parameter_mask()).bool()
-    assert th.any(jac[~owned].abs() > 1e-6)
+    assert th.any(jac[~OWNED].abs() > 1e-6)
 
 
-def test_batched_forward_equals_k_separate_forwards():
+@pytest.mark.parametrize("net_arch", [[32, 32], [16], []])
+def test_batched_forward_equals_k_separate_plain_forwards_of_each_network(net_arch):
     th.manual_seed(1)
-    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[32, 32])
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=net_arch, n_networks=2)
     features, x = th.randn(7, 5), th.randn(7, 9)
     batched = net(features, x)
+    assert batched.shape == (2, 7, 3)
     mask = th.as_tensor(LAYOUT.parameter_mask())
-    for k in range(3):
-        separate = net.q_net(th.cat([features, x * mask[k]], dim=1))[:, k]
-        th.testing.assert_close(batched[:, k], separate)
+    for i in range(2):
+        # network i on its own, as the nn.Linear layers it was initialised from would compute it
+        layers = net.network_linear_layers(i)
+        for k in range(3):
+            hidden = th.cat([features, x * mask[k]], dim=1)
+            for j, (weight, bias) in enumerate(layers):
+                hidden = th.nn.functional.linear(hidden, weight, bias)
+                hidden = th.relu(hidden) if j + 1 < len(layers) else hidden
+            th.testing.assert_close(batched[i, :, k], hidden[:, k])
+    th.testing.assert_close(net(features, x, networks=1), batched[:1])
+
+
+def test_networks_are_initialised_as_separate_create_mlp_networks():
+    th.manual_seed(4)
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[8], n_networks=2)
+    th.manual_seed(4)
+    reference = [th.nn.Sequential(*create_mlp(5 + 9, 3, [8])) for _ in range(2)]
+    for i, ref in enumerate(reference):
+        linears = [m for m in ref if isinstance(m, th.nn.Linear)]
+        for (weight, bias), layer in zip(net.network_linear_layers(i), linears, strict=True):
+            th.testing.assert_close(weight, layer.weight)
+            th.testing.assert_close(bias, layer.bias)
 
 
 @pytest.mark.parametrize("multi_pass", [True, False])
 def test_taken_action_q_equals_the_full_forward(multi_pass):
     th.manual_seed(2)
-    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[32, 32], multi_pass=multi_pass)
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[32, 32], multi_pass=multi_pass, n_networks=2)
     features, x, k = th.randn(7, 5), th.randn(7, 9), th.tensor([0, 1, 2, 2, 1, 0, 0])
-    th.testing.assert_close(net.forward_taken(features, x, k), net(features, x).gather(1, k.unsqueeze(1)))
+    th.testing.assert_close(net.forward_taken(features, x, k), net(features, x).gather(2, k.view(1, -1, 1).expand(2, -1, 1)))
 
 
 def test_multi_pass_without_hidden_layers():
-    net = MultiPassQNetwork(features_dim=5, layout=LAYOUT, net_arch=[])
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[])
     jac = q_jacobian(net, th.randn(1, 5), th.randn(9))
-    assert th.all(jac[~th.as_tensor(LAYOUT.parameter_mask()).bool()] == 0.0)
+    assert th.all(jac[~OWNED] == 0.0)
+
+
+def _double_ensemble(multi_pass: bool, net_arch: list[int], activation: type[th.nn.Module], n: int) -> MultiPassQEnsemble:
+    th.manual_seed(5)
+    return MultiPassQEnsemble(5, LAYOUT, net_arch, activation, multi_pass=multi_pass, n_networks=n).double()
+
+
+@pytest.mark.parametrize("multi_pass", [True, False])
+@pytest.mark.parametrize("net_arch", [[16, 8], [8], []])
+@pytest.mark.parametrize("activation", [th.nn.ReLU, th.nn.Tanh])
+def test_hand_written_regression_gradient_equals_autograd(multi_pass, net_arch, activation):
+    net = _double_ensemble(multi_pass, net_arch, activation, n=2)
+    assert net.manual_gradients
+    features = th.randn(11, 5, dtype=th.float64, requires_grad=True)
+    x, k, target = th.randn(11, 9, dtype=th.float64), th.randint(0, 3, (11,)), th.randn(11, 1, dtype=th.float64)
+    loss = (net.forward_taken(features, x, k) - target).square().mean(dim=(1, 2)).sum()
+    expected = th.autograd.grad(loss, [*net.parameters(), features])
+    got_loss, got_mean_q, feature_grad = net.regression_backward(features, x, k, target)
+    th.testing.assert_close(got_loss, loss.detach())
+    th.testing.assert_close(got_mean_q, net.forward_taken(features, x, k)[0].mean().detach())
+    for param, want in zip(net.parameters(), expected[:-1], strict=True):
+        th.testing.assert_close(param.grad, want)
+    th.testing.assert_close(feature_grad, expected[-1])
+    net.regression_backward(features, x, k, target)  # a second call accumulates, as backward() does
+    for param, want in zip(net.parameters(), expected[:-1], strict=True):
+        th.testing.assert_close(param.grad, 2 * want)
+
+
+@pytest.mark.parametrize("multi_pass", [True, False])
+@pytest.mark.parametrize("net_arch", [[16, 8], []])
+@pytest.mark.parametrize("activation", [th.nn.ReLU, th.nn.Tanh])
+def test_hand_written_actor_gradient_equals_autograd(multi_pass, net_arch, activation):
+    net = _double_ensemble(multi_pass, net_arch, activation, n=2)
+    features, x = th.randn(11, 5, dtype=th.float64), th.randn(11, 9, dtype=th.float64, requires_grad=True)
+    value = net(features, x, networks=1)[0].sum(dim=1).mean()
+    (expected,) = th.autograd.grad(value, x)
+    got_value, got = net.q1_parameter_gradient(features, x)
+    th.testing.assert_close(got_value, value.detach())
+    th.testing.assert_close(got, expected)
+    if multi_pass:
+        assert th.all(got.view(11, 9) * 0 == 0)  # finite
+    assert all(p.grad is None for p in net.parameters())  # the actor's gradient leaves the Q weights untouched
+
+
+def test_activation_without_hand_written_backward_falls_back_to_autograd():
+    model = TSMPDQN("MlpPolicy", HybridBanditEnv(), learning_starts=32, batch_size=16, seed=0,
+                    policy_kwargs={"activation_fn": th.nn.ELU, "net_arch": [8]})
+    assert not model.critic.qf.manual_gradients
+    before = [p.detach().clone() for p in model.critic.parameters()]
+    model.learn(64)
+    assert all(not th.equal(a, b) for a, b in zip(before, model.critic.parameters(), strict=True))
+
+
+def test_gradient_clipping_is_per_q_network():
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[8], n_networks=2)
+    for p in net.parameters():
+        p.grad = th.zeros_like(p)
+        p.grad[0] = 100.0  # network 0: a huge gradient
+        p.grad[1] = 1e-3  # network 1: a tiny one
+    tiny = [p.grad[1].clone() for p in net.parameters()]
+    net.clip_grad_norm_(1.0)
+    norm0 = th.linalg.vector_norm(th.cat([p.grad[0].flatten() for p in net.parameters()]))
+    assert norm0 == pytest.approx(1.0, rel=1e-4)
+    # a joint clip over both networks would have scaled network 1 down too
+    for p, before in zip(net.parameters(), tiny, strict=True):
+        th.testing.assert_close(p.grad[1], before)
 
 
 def test_predict_single_and_batch_structure():
@@ -96,9 +185,9 @@ def test_epsilon_one_picks_random_discrete_actions():
 def test_separate_actor_and_q_architectures():
     model = PDQN("MlpPolicy", HybridBanditEnv(), policy_kwargs={"net_arch": {"pi": [16], "qf": [32, 8]}})
     actor_layers = [m.out_features for m in model.actor.mu if isinstance(m, th.nn.Linear)]
-    q_layers = [m.out_features for m in model.critic.q_networks[0].q_net if isinstance(m, th.nn.Linear)]
+    q_layers = [weight.shape[0] for weight, _ in model.critic.qf.network_linear_layers(0)]
     assert actor_layers == [16, 3] and q_layers == [32, 8, 3]
-    assert len(model.critic.q_networks) == 1
+    assert model.critic.qf.n_networks == 1
 
 
 def test_algorithm_arguments_must_not_be_duplicated_in_policy_kwargs():

@@ -25,7 +25,7 @@ def test_package_exports_the_three_algorithms():
 def test_defaults_follow_the_paper():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv())
     assert (model.batch_size, model.buffer_size, model.gamma) == (128, 10_000, 0.95)
-    assert model.policy.net_arch == [128, 128] and len(model.critic.q_networks) == 2
+    assert model.policy.net_arch == [128, 128] and model.critic.qf.n_networks == 2
     assert model.policy_noise_initial == 0.2 and model.policy_noise_decay_episodes == 10_000
     assert model.noise_clip == pytest.approx(np.exp(-2))
     assert isinstance(model.actor.mu[-1], th.nn.Tanh)
@@ -203,7 +203,7 @@ def test_layout_is_read_or_inferred_through_subproc_vec_env():
 
 def test_shared_features_extractor_is_soft_updated_once_and_clipped_on_critic_gradients():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_kwargs={"share_features_extractor": True}, tau=0.5, seed=0)
-    trained = {id(p) for p in model._critic_trained_parameters()}
+    trained = {id(p) for group in model.critic.optimizer.param_groups for p in group["params"]}
     assert not any(id(p) in trained for p in model.actor.features_extractor.parameters())
     targets = [*model.critic_target.parameters(), *model.actor_target.parameters()]
     with th.no_grad():

@@ -6,22 +6,20 @@ from sb3_hybrid import MPDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv
 
 
-def set_constant_q(q_net: th.nn.Module, values: list[float]) -> None:
-    """Make a Q-network output ``values`` (one per discrete action) whatever its input."""
-    linears = [m for m in q_net.q_net if isinstance(m, th.nn.Linear)]
+def set_constant_q(critic: th.nn.Module, index: int, values: list[float]) -> None:
+    """Make Q-network ``index`` of a critic output ``values`` (one per discrete action) whatever its input."""
     with th.no_grad():
-        for layer in linears:
-            layer.weight.zero_()
-            layer.bias.zero_()
-        linears[-1].bias.copy_(th.tensor(values))
+        for p in critic.qf.network_parameters(index):
+            p.zero_()
+        critic.qf.biases[-1][index, 0].copy_(th.tensor(values))
 
 
 def test_clipped_double_q_target_matches_hand_computation():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), gamma=0.9, seed=0)
     # Target net 1 prefers action 1 (5), target net 2 prefers action 2 (6):
     # min over nets of max over k = min(5, 6) = 5, whereas max over k of min over nets would give 4.
-    set_constant_q(model.critic_target.q_networks[0], [1.0, 5.0, 2.0])
-    set_constant_q(model.critic_target.q_networks[1], [3.0, 4.0, 6.0])
+    set_constant_q(model.critic_target, 0, [1.0, 5.0, 2.0])
+    set_constant_q(model.critic_target, 1, [3.0, 4.0, 6.0])
     rewards = th.tensor([[1.0], [0.5], [2.0]])
     dones = th.tensor([[0.0], [1.0], [0.0]])
     next_obs = th.zeros(3, 4)
@@ -32,8 +30,8 @@ def test_clipped_double_q_target_matches_hand_computation():
 
 def test_single_q_target_of_mp_dqn_is_plain_max():
     model = MPDQN("MlpPolicy", HybridBanditEnv(), gamma=0.5, seed=0)
-    assert len(model.critic_target.q_networks) == 1
-    set_constant_q(model.critic_target.q_networks[0], [1.0, 5.0, 2.0])
+    assert model.critic_target.qf.n_networks == 1
+    set_constant_q(model.critic_target, 0, [1.0, 5.0, 2.0])
     target = model._q_target(th.tensor([[0.0]]), th.tensor([[0.0]]), th.zeros(1, 4), 0.5, noise_std=0.0)
     assert target.item() == pytest.approx(2.5)
 
@@ -41,16 +39,15 @@ def test_single_q_target_of_mp_dqn_is_plain_max():
 def test_target_uses_target_actor_parameters():
     """With Q depending on x, the target must use the target actor's (clipped) parameters x'(s')."""
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), gamma=1.0, seed=0)
-    for q_net in model.critic_target.q_networks:
-        linears = [m for m in q_net.q_net if isinstance(m, th.nn.Linear)]
+    qf = model.critic_target.qf
+    for index in range(qf.n_networks):
         with th.no_grad():
-            for layer in linears:
-                layer.weight.zero_()
-                layer.bias.zero_()
+            for p in qf.network_parameters(index):
+                p.zero_()
             # identity-like path: first hidden unit copies parameter 0 (input index 4 + 0), relu, output 0 reads it
-            linears[0].weight[0, 4] = 1.0
-            linears[1].weight[0, 0] = 1.0
-            linears[2].weight[0, 0] = 1.0
+            qf.parameter_weight[index, 0, 0] = 1.0
+            qf.weights[0][index, 0, 0] = 1.0
+            qf.weights[1][index, 0, 0] = 1.0
     next_obs = th.zeros(2, 4)
     x0 = model.actor_target(next_obs)[:, 0].clamp(min=0.0)
     target = model._q_target(th.zeros(2, 1), th.zeros(2, 1), next_obs, 1.0, noise_std=0.0)

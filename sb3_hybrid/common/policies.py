@@ -6,9 +6,8 @@ unscales them to the env's ``[low, high]``.
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Sequence
-from typing import Any, cast
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -23,7 +22,6 @@ from stable_baselines3.common.torch_layers import (
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
-from torch.nn import functional as F
 
 from sb3_hybrid.common.spaces import HybridActionLayout, hybrid_action_layout
 
@@ -93,19 +91,47 @@ class ParameterActor(BasePolicy):
         return self(observation).clamp(-1.0, 1.0)
 
 
-class MultiPassQNetwork(nn.Module):
-    """Q(s, k, x) for every discrete action k, from state features and the joint parameter vector.
+def _relu_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
+    # ReLU's output is positive exactly where its input is, so the output decides the mask as the input would.
+    return th.ops.aten.threshold_backward(grad, output, 0.0)
+
+
+def _tanh_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
+    return th.ops.aten.tanh_backward(grad, output)
+
+
+#: activations whose derivative is a function of their output, with that backward (for the hand-written passes)
+_ACTIVATION_BACKWARD: dict[type[nn.Module], Callable[[th.Tensor, th.Tensor], th.Tensor]] = {
+    nn.ReLU: _relu_backward,
+    nn.Tanh: _tanh_backward,
+}
+#: their forward, in place (the hand-written passes run outside autograd and own their intermediate tensors)
+_ACTIVATION_FORWARD_INPLACE: dict[type[nn.Module], Callable[[th.Tensor], th.Tensor]] = {nn.ReLU: th.relu_, nn.Tanh: th.tanh_}
+
+
+class MultiPassQEnsemble(nn.Module):
+    """``n_networks`` Q-networks Q_i(s, k, x) for every discrete action k, held as one ensemble.
 
     Multi-pass (Bester et al., 2019): the input is repeated K times, copy k keeps only the parameters that
-    action k owns (the others are zeroed), all K copies go through the network in ONE batched call, and
-    output k is read from copy k. So Q_k depends on x_k alone. With ``multi_pass=False`` the network sees
-    the whole joint vector once (P-DQN, Xiong et al., 2018), and every Q_k depends on every parameter.
+    action k owns (the others are zeroed), and output k is read from copy k, so Q_k depends on x_k alone.
+    With ``multi_pass=False`` each network sees the whole joint vector once (P-DQN, Xiong et al., 2018), and
+    every Q_k depends on every parameter.
+
+    Each network is an MLP ``[features, parameters] -> net_arch -> K``. The networks' weights are stacked
+    layer by layer (``(n, in, out)`` weights, ``(n, 1, out)`` biases), so that every layer of all networks and
+    all K passes is ONE batched matmul, with no slicing, transposing or copying of weights on the way. At
+    the paper's sizes a gradient step costs its number of tensor calls more than its arithmetic, which is
+    why this makes twin critics nearly as cheap as one. The first layer is held as two weights, one for
+    the state features and one for the parameters: the state part is the same in all K passes and is
+    computed once. The networks stay independent (their own weights, gradients and gradient clipping), and
+    each is initialised exactly as a :func:`~stable_baselines3.common.torch_layers.create_mlp` network.
 
     :param features_dim: number of state features
     :param layout: the hybrid action layout
-    :param net_arch: hidden layer sizes
+    :param net_arch: hidden layer sizes of each network
     :param activation_fn: activation function of the hidden layers
     :param multi_pass: multi-pass (MP-DQN) or single pass over the joint parameters (P-DQN)
+    :param n_networks: number of Q-networks
     """
 
     mask: th.Tensor
@@ -117,40 +143,76 @@ class MultiPassQNetwork(nn.Module):
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.ReLU,
         multi_pass: bool = True,
+        n_networks: int = 1,
     ):
         super().__init__()
+        self.features_dim = features_dim
         self.n_discrete = layout.n_discrete
         self.multi_pass = multi_pass
-        self.q_net = nn.Sequential(*create_mlp(features_dim + layout.n_parameters, layout.n_discrete, net_arch, activation_fn))
+        self.n_networks = n_networks
+        # Built as create_mlp networks first, so that a seed gives the same initial weights as separate networks.
+        n_inputs = features_dim + layout.n_parameters
+        networks = [create_mlp(n_inputs, layout.n_discrete, net_arch, activation_fn) for _ in range(n_networks)]
+        linears = [[m for m in net if isinstance(m, nn.Linear)] for net in networks]
+        weights = [th.stack([layers[i].weight.detach().T for layers in linears]) for i in range(len(linears[0]))]
+        biases = [th.stack([layers[i].bias.detach() for layers in linears]).unsqueeze(1) for i in range(len(linears[0]))]
+        self.state_weight = nn.Parameter(weights[0][:, :features_dim].contiguous())
+        self.parameter_weight = nn.Parameter(weights[0][:, features_dim:].contiguous())
+        self.weights = nn.ParameterList([nn.Parameter(w.contiguous()) for w in weights[1:]])
+        self.biases = nn.ParameterList([nn.Parameter(b) for b in biases])
+        self.activation = activation_fn()
+        #: whether :meth:`regression_backward` and :meth:`q1_parameter_gradient` can run the hand-written backward
+        #: pass (an activation whose derivative is known from its output); else they fall back to autograd
+        self.manual_gradients = activation_fn in _ACTIVATION_BACKWARD
         # A buffer, not a parameter: it moves with .to(device) but is never trained nor soft-updated.
         self.register_buffer("mask", th.as_tensor(layout.parameter_mask()), persistent=False)
 
-    def forward(self, features: th.Tensor, parameters: th.Tensor) -> th.Tensor:
+    def network_parameters(self, index: int) -> list[th.Tensor]:
+        """Network ``index``'s tensors, as views into the ensemble (writing into them writes into the network), in
+        the order of :meth:`parameters` and in the ensemble's layout (weights ``(in, out)``, biases ``(1, out)``)."""
+        return [p[index] for p in self.parameters()]
+
+    def network_linear_layers(self, index: int) -> list[tuple[th.Tensor, th.Tensor]]:
+        """Network ``index``'s layers as :class:`torch.nn.Linear` holds them, ``[(weight (out, in), bias (out,)), ...]``
+        (copies; the first layer's weight spans ``[features, parameters]``)."""
+        first = th.cat([self.state_weight[index], self.parameter_weight[index]]).T
+        layers = [(first, self.biases[0][index, 0])]
+        return layers + [(w[index].T, b[index, 0]) for w, b in zip(self.weights, self.biases[1:], strict=True)]
+
+    def _layers(self, first: th.Tensor, networks: int | None) -> th.Tensor:
+        """The output of the first layer ``first`` through the remaining layers."""
+        hidden = first
+        for weight, bias in zip(self.weights, self.biases[1:], strict=True):
+            if networks is not None:
+                weight, bias = weight[: networks], bias[: networks]
+            hidden = th.baddbmm(bias, self.activation(hidden), weight)
+        return hidden
+
+    def forward(self, features: th.Tensor, parameters: th.Tensor, networks: int | None = None) -> th.Tensor:
         """
         :param features: state features (B, F)
         :param parameters: joint scaled parameters (B, P)
-        :return: Q-values (B, K)
+        :param networks: evaluate only the first ``networks`` networks (``None``: all)
+        :return: Q-values (n, B, K)
         """
+        state_weight: th.Tensor = self.state_weight
+        parameter_weight: th.Tensor = self.parameter_weight
+        bias: th.Tensor = self.biases[0]
+        if networks is not None:
+            state_weight, parameter_weight, bias = state_weight[:networks], parameter_weight[:networks], bias[:networks]
+        n, k, b = state_weight.shape[0], self.n_discrete, features.shape[0]
+        shared = th.baddbmm(bias, features.expand(n, *features.shape), state_weight)  # (n, B, H)
         if not self.multi_pass:
-            return self.q_net(th.cat([features, parameters], dim=1))
-        own_parameters = parameters.unsqueeze(0) * self.mask.unsqueeze(1)  # (K passes, B, P)
-        if len(self.q_net) == 1:  # no hidden layer: the first layer is the output layer
-            passes = th.cat([features.unsqueeze(0).expand(self.n_discrete, *features.shape), own_parameters], dim=2)
-            return self.q_net(passes).diagonal(dim1=0, dim2=2)
-        # The state part of the first layer is the same in every pass: compute it once, not K times.
-        first, last = cast(nn.Linear, self.q_net[0]), cast(nn.Linear, self.q_net[-1])
-        n_features = features.shape[1]
-        shared = F.linear(features, first.weight[:, :n_features], first.bias)
-        hidden = shared.unsqueeze(0) + th.matmul(own_parameters, first.weight[:, n_features:].T)
-        # Iterating, not slicing: slicing a Sequential builds a new module on every call.
-        for layer in itertools.islice(self.q_net, 1, len(self.q_net) - 1):
-            hidden = layer(hidden)
-        # Pass k only needs output k: one row of the last layer per pass instead of the whole matrix.
-        q_values = th.bmm(hidden, last.weight.unsqueeze(2)).squeeze(2) + last.bias.unsqueeze(1)
-        return q_values.T
+            return self._layers(shared + th.matmul(parameters, parameter_weight), networks)
+        # The K passes, each with only its own action's parameters, stacked as K*B rows.
+        own_parameters = (parameters.unsqueeze(0) * self.mask.unsqueeze(1)).view(1, k * b, -1)
+        own = th.matmul(own_parameters, parameter_weight).view(n, k, b, -1)
+        q_all = self._layers((own + shared.unsqueeze(1)).view(n, k * b, -1), networks)  # (n, K*B, K)
+        # Output k of pass k; the other K - 1 outputs of each pass are discarded (the last layer is tiny).
+        return q_all.view(n, k, b, k).diagonal(dim1=1, dim2=3)
 
     def forward_taken(self, features: th.Tensor, parameters: th.Tensor, discrete: th.Tensor) -> th.Tensor:
-        """Q-value of the taken discrete action only, (B, 1): one pass per sample instead of K.
+        """Q-value of the taken discrete action only, (n, B, 1): one pass per sample instead of K.
 
         :param features: state features (B, F)
         :param parameters: joint scaled parameters (B, P)
@@ -158,11 +220,181 @@ class MultiPassQNetwork(nn.Module):
         """
         if self.multi_pass:
             parameters = parameters * self.mask[discrete]
-        return self.q_net(th.cat([features, parameters], dim=1)).gather(1, discrete.unsqueeze(1))
+        q = self.joint_pass(features, parameters)
+        return q.gather(2, discrete.view(1, -1, 1).expand(self.n_networks, -1, 1))
+
+    def joint_pass(self, features: th.Tensor, parameters: th.Tensor) -> th.Tensor:
+        """Every network as a plain MLP on ``[features, parameters]`` with nothing masked, (n, B, K): P-DQN's
+        forward, and the reference a multi-pass forward is checked against (pass k is this on ``x * mask[k]``).
+
+        :param features: state features (B, F)
+        :param parameters: joint scaled parameters (B, P)
+        """
+        first = th.baddbmm(self.biases[0], features.expand(self.n_networks, *features.shape), self.state_weight)
+        return self._layers(first + th.matmul(parameters, self.parameter_weight), None)
+
+    # --- Hand-written backward passes ---------------------------------------------------------------------------
+    # The two gradients training needs, written out for this fixed architecture: far fewer tensor calls than
+    # autograd's graph of the same forward (no view, expand or diagonal nodes, no bookkeeping), and the same
+    # maths: the tests check both against autograd. Everything runs under no_grad.
+
+    def _forward_saving(self, first: th.Tensor, networks: int | None) -> tuple[th.Tensor, list[th.Tensor]]:
+        """The first layer's output through the other layers, keeping each activation for the backward pass."""
+        activate = _ACTIVATION_FORWARD_INPLACE[type(self.activation)]
+        activations, hidden = [], first
+        for weight, bias in zip(self.weights, self.biases[1:], strict=True):
+            if networks is not None:
+                weight, bias = weight[:networks], bias[:networks]
+            hidden = activate(hidden)
+            activations.append(hidden)
+            hidden = th.baddbmm(bias, hidden, weight)
+        return hidden, activations
+
+    def _backward_saving(
+        self, grad: th.Tensor, activations: list[th.Tensor], networks: int | None, weight_grads: list[th.Tensor] | None
+    ) -> th.Tensor:
+        """From the gradient of the output to that of the first layer's output; appends (weight, bias) gradients,
+        last layer first, to ``weight_grads`` unless it is ``None``."""
+        activation_backward = _ACTIVATION_BACKWARD[type(self.activation)]
+        for index in reversed(range(len(activations))):
+            weight, hidden = self.weights[index], activations[index]
+            if networks is not None:
+                weight = weight[:networks]
+            if weight_grads is not None:
+                weight_grads += [th.bmm(hidden.transpose(1, 2), grad), grad.sum(dim=1, keepdim=True)]
+            grad = activation_backward(th.bmm(grad, weight.transpose(1, 2)), hidden)
+        return grad
+
+    @th.no_grad()
+    def regression_backward(
+        self, features: th.Tensor, parameters: th.Tensor, discrete: th.Tensor, target: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+        """The Q regression ``sum_i mean_b (Q_i(s_b, k_b, x_b) - y_b)^2``: its value, and its gradient written into
+        (or added to) each parameter's ``.grad``; only the pass of the taken action, as :meth:`forward_taken`.
+
+        :param features: state features (B, F)
+        :param parameters: joint scaled parameters (B, P)
+        :param discrete: the discrete actions taken (B,), long
+        :param target: the regression target (B, 1)
+        :return: the loss, the mean of Q_1 over the batch, and the gradient of the loss w.r.t. ``features``
+            (summed over the networks) or ``None`` when ``features`` does not require one
+        """
+        n, b = self.n_networks, features.shape[0]
+        inputs = parameters * self.mask[discrete] if self.multi_pass else parameters
+        first = th.baddbmm(self.biases[0], features.expand(n, *features.shape), self.state_weight)
+        first += th.matmul(inputs, self.parameter_weight)
+        out, activations = self._forward_saving(first, None)  # (n, B, K)
+        index = discrete.view(1, -1, 1).expand(n, -1, 1)
+        difference = out.gather(2, index) - target
+        loss = difference.square().mean(dim=(1, 2)).sum()
+        grad = th.zeros_like(out).scatter_(2, index, difference * (2.0 / b))
+        grads: list[th.Tensor] = []
+        grad = self._backward_saving(grad, activations, None, grads)
+        grads += [th.matmul(features.T, grad), th.matmul(inputs.T, grad), grad.sum(dim=1, keepdim=True)]
+        # ``grads`` runs from the last layer down; match it to the parameters in the same order.
+        owners = [p for pair in zip(reversed(self.weights), reversed(self.biases[1:]), strict=True) for p in pair]
+        owners += [self.state_weight, self.parameter_weight, self.biases[0]]
+        for param, value in zip(owners, grads, strict=True):
+            if param.grad is None:
+                param.grad = value
+            else:
+                param.grad += value
+        feature_grad = th.matmul(grad, self.state_weight.transpose(1, 2)).sum(dim=0) if features.requires_grad else None
+        return loss, out.gather(2, index)[0].mean(), feature_grad
+
+    @th.no_grad()
+    def q1_parameter_gradient(self, features: th.Tensor, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """``mean_b sum_k Q_1(s_b, k, x_k,b)`` (what the actor maximises) and its gradient w.r.t. the parameters.
+
+        :param features: state features (B, F)
+        :param parameters: joint scaled parameters (B, P)
+        :return: the value and its gradient (B, P)
+        """
+        k, b = self.n_discrete, features.shape[0]
+        shared = th.baddbmm(self.biases[0][:1], features.unsqueeze(0), self.state_weight[:1])  # (1, B, H)
+        if self.multi_pass:
+            own = (parameters.unsqueeze(0) * self.mask.unsqueeze(1)).view(1, k * b, -1)
+            first = (th.matmul(own, self.parameter_weight[:1]).view(1, k, b, -1) + shared.unsqueeze(1)).view(1, k * b, -1)
+        else:
+            first = shared + th.matmul(parameters, self.parameter_weight[:1])
+        out, activations = self._forward_saving(first, 1)
+        if self.multi_pass:
+            value = out.view(1, k, b, k).diagonal(dim1=1, dim2=3).sum() / b
+            grad = th.zeros_like(out)
+            grad.view(1, k, b, k).diagonal(dim1=1, dim2=3).fill_(1.0 / b)  # output k of pass k, for every row
+        else:
+            value = out.sum() / b
+            grad = th.full_like(out, 1.0 / b)
+        grad = self._backward_saving(grad, activations, 1, None)
+        parameter_grad = th.bmm(grad, self.parameter_weight[:1].transpose(1, 2))
+        if self.multi_pass:  # pass k's gradient reaches only the parameters action k owns
+            parameter_grad = (parameter_grad.view(k, b, -1) * self.mask.unsqueeze(1)).sum(dim=0)
+            return value, parameter_grad
+        return value, parameter_grad[0]
+
+    def clip_grad_norm_(self, max_norm: float) -> None:
+        """Clip the gradient norm of each network separately, as :func:`torch.nn.utils.clip_grad_norm_` would
+        clip it on that network alone."""
+        grads = [p.grad for p in self.parameters() if p.grad is not None]
+        if not grads:
+            return
+        n = self.n_networks
+        norms = th.stack([th.linalg.vector_norm(g.reshape(n, -1), dim=1) for g in grads])  # (tensors, n)
+        coefficients = (max_norm / (th.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
+        th._foreach_mul_(grads, [coefficients.view(n, *([1] * (g.dim() - 1))) for g in grads])
+
+
+def _upgrade_separate_q_networks(state_dict: dict[str, Any], prefix: str, n_networks: int, features_dim: int) -> None:
+    """Rewrite, in place, a critic state dict of sb3-hybrid 0.1.0 (one ``qf{i}.q_net`` module per network) to the
+    stacked layers of :class:`MultiPassQEnsemble`, so that models saved then still load."""
+    old = f"{prefix}qf0.q_net."
+    layer_indices = sorted({int(key[len(old) :].split(".")[0]) for key in state_dict if key.startswith(old)})
+    for layer, index in enumerate(layer_indices):
+        weights = [state_dict.pop(f"{prefix}qf{i}.q_net.{index}.weight") for i in range(n_networks)]
+        biases = [state_dict.pop(f"{prefix}qf{i}.q_net.{index}.bias") for i in range(n_networks)]
+        stacked = th.stack([w.T for w in weights])
+        if layer == 0:
+            state_dict[f"{prefix}qf.state_weight"] = stacked[:, :features_dim].contiguous()
+            state_dict[f"{prefix}qf.parameter_weight"] = stacked[:, features_dim:].contiguous()
+        else:
+            state_dict[f"{prefix}qf.weights.{layer - 1}"] = stacked.contiguous()
+        state_dict[f"{prefix}qf.biases.{layer}"] = th.stack(biases).unsqueeze(1)
+
+
+def upgrade_critic_optimizer_state(state_dict: dict[str, Any], critic: HybridCritic) -> dict[str, Any]:
+    """A critic optimizer state dict of sb3-hybrid 0.1.0 (moments per separate Q-network tensor), stacked the way
+    :class:`MultiPassQEnsemble` stacks the weights; any other state dict is returned as it is."""
+    qf = critic.qf
+    n, n_layers = qf.n_networks, len(qf.biases)
+    n_extractor = len(critic.optimizer.param_groups[0]["params"]) - len(list(qf.parameters()))
+    old_ids = state_dict["param_groups"][0]["params"]
+    if len(state_dict["param_groups"]) != 1 or len(old_ids) != n_extractor + 2 * n * n_layers:
+        return state_dict
+    old_state = state_dict["state"]
+
+    def moments(layer: int, bias: bool) -> list[dict[str, Any]]:
+        return [old_state.get(old_ids[n_extractor + i * 2 * n_layers + 2 * layer + int(bias)], {}) for i in range(n)]
+
+    def stacked(entries: list[dict[str, Any]], transform: Callable[[th.Tensor], th.Tensor]) -> dict[str, Any]:
+        if not all(entries):
+            return {}
+        out = {key: th.stack([transform(e[key]) for e in entries]) for key in entries[0] if key != "step"}
+        return {"step": entries[0]["step"], **out}
+
+    new_entries = [old_state.get(i, {}) for i in old_ids[:n_extractor]]
+    first = stacked(moments(0, False), lambda t: t.T)
+    new_entries += [
+        {key: (v if key == "step" else v[:, : qf.features_dim].contiguous()) for key, v in first.items()},
+        {key: (v if key == "step" else v[:, qf.features_dim :].contiguous()) for key, v in first.items()},
+    ]
+    new_entries += [stacked(moments(layer, False), lambda t: t.T.contiguous()) for layer in range(1, n_layers)]
+    new_entries += [stacked(moments(layer, True), lambda t: t.unsqueeze(0)) for layer in range(n_layers)]
+    group = {**state_dict["param_groups"][0], "params": list(range(len(new_entries)))}
+    return {"state": {i: e for i, e in enumerate(new_entries) if e}, "param_groups": [group]}
 
 
 class HybridCritic(BaseModel):
-    """One or more multi-pass (or single-pass) Q-networks sharing a features extractor.
+    """One or more multi-pass (or single-pass) Q-networks sharing a features extractor, as one ensemble.
 
     :param observation_space: observation space
     :param action_space: the hybrid action space
@@ -200,29 +432,74 @@ class HybridCritic(BaseModel):
         layout = hybrid_action_layout(action_space, action_parameter_sizes)
         self.share_features_extractor = share_features_extractor
         self.n_critics = n_critics
-        self.q_networks: list[MultiPassQNetwork] = []
-        for idx in range(n_critics):
-            q_net = MultiPassQNetwork(features_dim, layout, net_arch, activation_fn, multi_pass=multi_pass)
-            self.add_module(f"qf{idx}", q_net)
-            self.q_networks.append(q_net)
+        self.qf = MultiPassQEnsemble(features_dim, layout, net_arch, activation_fn, multi_pass, n_networks=n_critics)
 
-    def forward(self, obs: PyTorchObs, parameters: th.Tensor) -> tuple[th.Tensor, ...]:
-        """Q-values (B, K) of every Q-network."""
-        with th.set_grad_enabled(not self.share_features_extractor):
-            features = self.extract_features(obs, self.features_extractor)
-        return tuple(q_net(features, parameters) for q_net in self.q_networks)
+    def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str, *args: Any, **kwargs: Any) -> None:
+        if f"{prefix}qf0.q_net.0.weight" in state_dict:
+            _upgrade_separate_q_networks(state_dict, prefix, self.n_critics, self.qf.features_dim)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
-    def forward_taken(self, obs: PyTorchObs, parameters: th.Tensor, discrete: th.Tensor) -> tuple[th.Tensor, ...]:
-        """Q-values (B, 1) of the taken discrete actions, from every Q-network (what the Q regression needs)."""
-        with th.set_grad_enabled(not self.share_features_extractor):
-            features = self.extract_features(obs, self.features_extractor)
-        return tuple(q_net.forward_taken(features, parameters, discrete) for q_net in self.q_networks)
+    def _features(self, obs: PyTorchObs) -> th.Tensor:
+        with th.set_grad_enabled(not self.share_features_extractor and th.is_grad_enabled()):
+            return self.extract_features(obs, self.features_extractor)
+
+    def forward(self, obs: PyTorchObs, parameters: th.Tensor) -> th.Tensor:
+        """Q-values of every Q-network, stacked: (n_critics, B, K)."""
+        return self.qf(self._features(obs), parameters)
+
+    def forward_taken(self, obs: PyTorchObs, parameters: th.Tensor, discrete: th.Tensor) -> th.Tensor:
+        """Q-values of the taken discrete actions from every Q-network, (n_critics, B, 1): what the Q regression needs."""
+        return self.qf.forward_taken(self._features(obs), parameters, discrete)
 
     def q1_forward(self, obs: PyTorchObs, parameters: th.Tensor) -> th.Tensor:
         """Q-values (B, K) of the first Q-network only (acting, actor loss); no gradient to the features."""
         with th.no_grad():
             features = self.extract_features(obs, self.features_extractor)
-        return self.q_networks[0](features, parameters)
+        return self.qf(features, parameters, networks=1)[0]
+
+    def regression_backward(
+        self, obs: PyTorchObs, parameters: th.Tensor, discrete: th.Tensor, target: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Compute the Q regression ``sum_i mean_b (Q_i(s, k, x) - y)^2`` at the taken actions and backpropagate it
+        into the Q-networks (and the critic's own features extractor, if it has weights).
+
+        :param obs: observations
+        :param parameters: joint scaled parameters of the taken actions (B, P)
+        :param discrete: the discrete actions taken (B,), long
+        :param target: the target y (B, 1), without gradient
+        :return: the loss and the batch mean of Q_1, both detached
+        """
+        features = self._features(obs)
+        if self.qf.manual_gradients:
+            loss, mean_q, feature_grad = self.qf.regression_backward(features, parameters, discrete, target)
+            if feature_grad is not None:
+                features.backward(feature_grad)
+            return loss, mean_q
+        current_q = self.qf.forward_taken(features, parameters, discrete)
+        loss = (current_q - target).square().mean(dim=(1, 2)).sum()
+        loss.backward()
+        return loss.detach(), current_q[0].detach().mean()
+
+    def q1_parameter_gradient(self, obs: PyTorchObs, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """``mean_b sum_k Q_1(s_b, k, x_k,b)`` and its gradient w.r.t. ``parameters`` (B, P), both detached: what the
+        actor loss needs, without the Q-networks' own weight gradients."""
+        with th.no_grad():
+            features = self.extract_features(obs, self.features_extractor)
+        if self.qf.manual_gradients:
+            return self.qf.q1_parameter_gradient(features, parameters.detach())
+        inputs = parameters.detach().requires_grad_(True)
+        value = self.qf(features, inputs, networks=1)[0].sum(dim=1).mean()
+        (grad,) = th.autograd.grad(value, inputs)
+        return value.detach(), grad
+
+    def clip_grad_norm_(self, max_norm: float) -> None:
+        """Clip the gradients of each Q-network to ``max_norm``, and those of the critic's own features extractor
+        (when it has trainable weights and is not the actor's) as a network of its own."""
+        self.qf.clip_grad_norm_(max_norm)
+        if not self.share_features_extractor:
+            extractor = [p for p in self.features_extractor.parameters() if p.grad is not None]
+            if extractor:
+                th.nn.utils.clip_grad_norm_(extractor, max_norm)
 
 
 class HybridPolicy(BasePolicy):
@@ -243,7 +520,9 @@ class HybridPolicy(BasePolicy):
     :param features_extractor_kwargs: keyword arguments for the features extractor
     :param normalize_images: whether to divide image observations by 255
     :param optimizer_class: optimizer class (Adam by default)
-    :param optimizer_kwargs: keyword arguments for the optimizer, excluding the learning rate
+    :param optimizer_kwargs: keyword arguments for the optimizer, excluding the learning rate; Adam and AdamW run
+        PyTorch's fused implementation (one call per step instead of several per tensor) unless ``fused`` or
+        ``foreach`` is given here
     :param n_critics: number of Q-networks
     :param share_features_extractor: whether actor and Q-networks share the features extractor
     :param action_parameter_sizes: parameter layout (one size per discrete action); ``None`` infers an
@@ -326,7 +605,8 @@ class HybridPolicy(BasePolicy):
         self.actor = self.make_actor()
         self.actor_target = self.make_actor()
         self.actor_target.load_state_dict(self.actor.state_dict())
-        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        optimizer_kwargs = self._build_optimizer_kwargs()
+        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **optimizer_kwargs)  # type: ignore[call-arg]
         if self.share_features_extractor:
             self.critic = self.make_critic(features_extractor=self.actor.features_extractor)
             self.critic_target = self.make_critic(features_extractor=self.actor_target.features_extractor)
@@ -336,9 +616,17 @@ class HybridPolicy(BasePolicy):
             self.critic_target = self.make_critic()
             critic_parameters = list(self.critic.parameters())
         self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic.optimizer = self.optimizer_class(critic_parameters, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.critic.optimizer = self.optimizer_class(critic_parameters, lr=lr_schedule(1), **optimizer_kwargs)  # type: ignore[call-arg]
         self.actor_target.set_training_mode(False)
         self.critic_target.set_training_mode(False)
+
+    def _build_optimizer_kwargs(self) -> dict[str, Any]:
+        # Not stored back into optimizer_kwargs: a saved model records only what the user asked for.
+        kwargs = dict(self.optimizer_kwargs)
+        fusable = self.optimizer_class in (th.optim.Adam, th.optim.AdamW) and self.device.type in ("cpu", "cuda")
+        if fusable and "fused" not in kwargs and "foreach" not in kwargs:
+            kwargs["fused"] = True
+        return kwargs
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -375,7 +663,7 @@ class HybridPolicy(BasePolicy):
         :param clip: whether to clip the result to [-1, 1] (inverting gradients needs the unclipped value)
         """
         if std > 0:
-            noise = (th.randn_like(parameters) * std).clamp(-self.noise_clip, self.noise_clip)
+            noise = th.randn_like(parameters).mul_(std).clamp_(-self.noise_clip, self.noise_clip)
             parameters = parameters + noise
         return parameters.clamp(-1.0, 1.0) if clip else parameters
 

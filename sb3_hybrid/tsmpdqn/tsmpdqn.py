@@ -12,10 +12,10 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, get_parameters_by_name, update_learning_rate
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
-from torch.nn import functional as F
 
 from sb3_hybrid.common.buffers import (
     HybridDictReplayBuffer,
@@ -25,7 +25,7 @@ from sb3_hybrid.common.buffers import (
     hybrid_buffer_class,
     split_buffer_actions,
 )
-from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor
+from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor, upgrade_critic_optimizer_state
 from sb3_hybrid.common.spaces import (
     LAYOUT_ATTRIBUTE,
     HybridActionLayout,
@@ -101,7 +101,8 @@ class TSMPDQN(OffPolicyAlgorithm):
     :param parameter_bounding: how the actor keeps parameters in bounds: ``"tanh"`` (squashing) or
         ``"inverting_gradients"`` (Hausknecht and Stone, 2016, as in the reference MP-DQN code)
     :param policy_delay: the actor and the targets are updated every ``policy_delay`` Q updates (paper: 1)
-    :param max_grad_norm: maximum norm of the gradients of each network (clipping)
+    :param max_grad_norm: maximum norm of the gradients of each network (clipping): the actor and every Q-network
+        are clipped separately, each as :func:`torch.nn.utils.clip_grad_norm_` would clip it alone
     :param action_parameter_sizes: the parameter layout, one size per discrete action; ``None`` reads the
         env attribute ``action_parameter_sizes``, or infers an equal split
     :param stats_window_size: window size for the rollout logging, in episodes
@@ -297,11 +298,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         )
         self.policy.parameter_noise_std = self.policy_noise
 
-    def _critic_trained_parameters(self) -> list[th.Tensor]:
-        return [p for group in self.critic.optimizer.param_groups for p in group["params"]]
-
-    def _update_targets(self) -> None:
-        networks = [(self.actor, self.actor_target)]
+    def _target_update_tensors(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
+        """The (source, target) tensors that a soft update averages: the critics' only while they are not frozen."""
+        networks: list[tuple[th.nn.Module, th.nn.Module]] = [(self.actor, self.actor_target)]
         if not self.critics_frozen:
             networks.insert(0, (self.critic, self.critic_target))
         pairs = {
@@ -311,6 +310,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         }
         # Keyed by target: a features extractor shared by actor and critic is averaged once, not twice.
         sources, targets = zip(*pairs.values(), strict=True)
+        return list(sources), list(targets)
+
+    def _update_targets(self, tensors: tuple[list[th.Tensor], list[th.Tensor]] | None = None) -> None:
+        sources, targets = self._target_update_tensors() if tensors is None else tensors
         soft_update(sources, targets, self.tau)
         # Running statistics (batch norm) are copied, as SB3's TD3 does.
         soft_update(self._batch_norm_stats, self._batch_norm_stats_target, 1.0)
@@ -387,20 +390,31 @@ class TSMPDQN(OffPolicyAlgorithm):
         scaled = np.clip(self.layout.scale(np.stack([x for _, x in actions])), -1.0, 1.0)
         return actions, encode_buffer_actions(discrete, scaled)
 
-    def _actor_loss(self, observations: Any) -> th.Tensor:
+    def _actor_loss(self, observations: Any) -> tuple[th.Tensor, th.Tensor]:
+        """A loss whose gradient w.r.t. the actor's weights is that of the paper's ``-mean_b sum_k Q_1(s, k, x_k(s))``,
+        and that objective's value (for logging).
+
+        The Q-network's gradient w.r.t. the parameters, g = dQ/dx, comes from the critic (without the weight
+        gradients the actor does not need); the loss ``sum(c * x)``, with c the gradient the objective sends to
+        the actor output x, then carries exactly that gradient back into the actor.
+        """
         noise_std = self.policy_noise if self.smooth_actor_loss else 0.0
         parameters = self.actor(observations)
         if self.parameter_bounding == "tanh":
-            return -self.critic.q1_forward(observations, self.policy.smooth(parameters, noise_std)).sum(dim=1).mean()
+            smoothed = self.policy.smooth(parameters.detach(), noise_std, clip=False)
+            q_value, grad = self.critic.q1_parameter_gradient(observations, smoothed.clamp(-1.0, 1.0))
+            # The smoothing clip to [-1, 1] passes the gradient only where it did not bind (as autograd's clamp).
+            grad = grad * ((smoothed >= -1.0) & (smoothed <= 1.0))
+            return -(grad * parameters).sum(), -q_value
         # Inverting gradients: take dQ/dx at the unclipped output, then scale it by the room left to the
         # bound it points at (negative past the bound), so that x is pushed back rather than clipped.
-        detached = parameters.detach().requires_grad_(True)
-        q_sum = self.critic.q1_forward(observations, self.policy.smooth(detached, noise_std, clip=False)).sum(dim=1).mean()
-        (grad,) = th.autograd.grad(q_sum, detached)
+        q_value, grad = self.critic.q1_parameter_gradient(
+            observations, self.policy.smooth(parameters.detach(), noise_std, clip=False)
+        )
         bounded = parameters.detach()
         grad = th.where(grad > 0, grad * (1.0 - bounded) / 2.0, grad * (bounded + 1.0) / 2.0)
         # grad already carries the batch mean of q_sum: sum here, or the step shrinks with the batch size.
-        return -(grad * parameters).sum()
+        return -(grad * parameters).sum(), -q_value
 
     @th.no_grad()
     def _q_target(
@@ -408,9 +422,9 @@ class TSMPDQN(OffPolicyAlgorithm):
     ) -> th.Tensor:
         """Clipped double-Q target ``r + discount (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))``, shape (B, 1)."""
         next_parameters = self.policy.smooth(self.actor_target(next_observations), noise_std)
-        # The max over k is taken inside each target network, then the minimum across networks.
-        next_q = th.stack([q.max(dim=1).values for q in self.critic_target(next_observations, next_parameters)], dim=1)
-        return rewards + (1 - dones) * discounts * next_q.min(dim=1, keepdim=True).values
+        # The max over k is taken inside each target network (n, B, K), then the minimum across networks.
+        next_q = self.critic_target(next_observations, next_parameters).amax(dim=2).amin(dim=0).unsqueeze(1)
+        return rewards + (1 - dones) * discounts * next_q
 
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         self.policy.set_training_mode(True)
@@ -421,6 +435,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         target_noise = self.policy_noise if self.target_policy_noise is None else self.target_policy_noise
         assert self.replay_buffer is not None
 
+        # Looked up once per call rather than per step (they change only when a network is replaced).
+        actor_parameters = list(self.actor.parameters())
+        target_tensors = self._target_update_tensors()
+        # Losses are kept as tensors and read once after the loop: one host sync per call, not three per step.
         actor_losses, critic_losses, mean_qs = [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
@@ -432,33 +450,30 @@ class TSMPDQN(OffPolicyAlgorithm):
                 target_q = self._q_target(
                     replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
                 )
-                current_q = self.critic.forward_taken(replay_data.observations, parameters, discrete)
-                critic_loss = th.stack([F.mse_loss(q, target_q) for q in current_q]).sum()
-                critic_losses.append(critic_loss.item())
-                mean_qs.append(current_q[0].mean().item())
                 self.critic.optimizer.zero_grad()
-                critic_loss.backward()
-                # The optimizer's own parameters: a features extractor shared with the actor holds the actor's gradients.
-                th.nn.utils.clip_grad_norm_(self._critic_trained_parameters(), self.max_grad_norm)
+                # The sum over networks of each network's MSE against the shared target, backpropagated.
+                critic_loss, mean_q = self.critic.regression_backward(replay_data.observations, parameters, discrete, target_q)
+                critic_losses.append(critic_loss)
+                mean_qs.append(mean_q)
+                self.critic.clip_grad_norm_(self.max_grad_norm)
                 self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
-                actor_loss = self._actor_loss(replay_data.observations)
-                actor_losses.append(actor_loss.item())
+                actor_loss, actor_objective = self._actor_loss(replay_data.observations)
+                actor_losses.append(actor_objective)
                 self.actor.optimizer.zero_grad()
-                # Only the actor's gradients: autograd then skips the Q-network's weight gradients entirely.
-                actor_loss.backward(inputs=list(self.actor.parameters()))
-                th.nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+                actor_loss.backward(inputs=actor_parameters)
+                th.nn.utils.clip_grad_norm_(actor_parameters, self.max_grad_norm, foreach=True)
                 self.actor.optimizer.step()
-                self._update_targets()
+                self._update_targets(target_tensors)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if critic_losses:
-            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
-            self.logger.record("train/mean_q", float(np.mean(mean_qs)))
+            self.logger.record("train/critic_loss", th.stack(critic_losses).mean().item())
+            self.logger.record("train/mean_q", th.stack(mean_qs).mean().item())
         self.logger.record("train/policy_noise", self.policy_noise)
         if actor_losses:
-            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+            self.logger.record("train/actor_loss", th.stack(actor_losses).mean().item())
 
     def learn(
         self: SelfTSMPDQN,
@@ -497,6 +512,21 @@ class TSMPDQN(OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, th.Tensor],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        if isinstance(load_path_or_dict, dict):
+            params: dict[str, Any] = dict(load_path_or_dict)
+        else:
+            params = load_from_zip_file(load_path_or_dict, device=device)[1] or {}
+        if "critic.optimizer" in params:
+            # Models of sb3-hybrid 0.1.0 kept one module per Q-network: restack their optimizer moments.
+            params["critic.optimizer"] = upgrade_critic_optimizer_state(params["critic.optimizer"], self.critic)
+        super().set_parameters(params, exact_match=exact_match, device=device)
 
     def _excluded_save_params(self) -> list[str]:
         return [
