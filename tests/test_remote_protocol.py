@@ -96,7 +96,7 @@ def test_round_trip_matches_local_robot(served):
         (encode_message(request("command_twist", {"twist": [0.0] * 5})), "out_of_range"),
         (encode_message(request("command_twist", {"twist": [0.0] * 5 + ["fast"]})), "out_of_range"),
         (encode_message(request("command_twist", {"twist": [5.0, 0, 0, 0, 0, 0]})), "out_of_range"),
-        (raw(b'{"v":1,"id":1,"op":"command_twist","token":"s3cret","args":{"twist":[1e999,0,0,0,0,0]}}'), "out_of_range"),
+        (raw(b'{"v":1,"id":1,"op":"command_twist","token":"s3cret","args":{"twist":[1e999,0,0,0,0,0]}}'), "bad_message"),
         (encode_message(request("move_to", {"position": [0, 0, 0], "quaternion": [2.0, 0, 0, 0]})), "out_of_range"),
         (encode_message(request("configure", {"no_such_option": 1})), "out_of_range"),
     ],

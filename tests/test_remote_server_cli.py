@@ -26,7 +26,7 @@ def test_help_documents_every_option():
             assert option in text
     for option in ("--robot", "--robot-arg", "--host", "--port", "--token", "--watchdog", "--max-force", "--workspace"):
         assert option in text
-    assert re.search(r"--host HOST\s+interface to bind.*\(default: 127\.0\.0\.1\)", text, re.S)
+    assert re.search(r"--host HOST\s+interface to bind.*\(default:\s+127\.0\.0\.1\)", text, re.S)
 
 
 def test_help_never_shows_the_token(monkeypatch):
@@ -88,3 +88,87 @@ def test_sigterm_shuts_down_cleanly():
         RemoteRobot(address).close()
         process.terminate()
         assert process.wait(timeout=10) == 0
+
+
+# --- issue 14: validated limits, token and binding rules ------------------------------------------------
+
+
+def refused(argv, capsys, env=None, monkeypatch=None):
+    """Parse ``argv`` as peg-robot-server would and return the error printed for it."""
+    from peg_envs.robots.server import parse_args
+
+    if monkeypatch is not None:
+        monkeypatch.delenv("PEG_ROBOT_TOKEN", raising=False)
+        for key, value in (env or {}).items():
+            monkeypatch.setenv(key, value)
+    with pytest.raises(SystemExit) as error:
+        parse_args(argv)
+    assert error.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "option", ["--max-force", "--max-torque", "--max-linear-speed", "--max-angular-speed", "--watchdog",
+               "--login-timeout", "--idle-timeout", "--max-tare-force"]
+)
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "0", "-1"])
+def test_non_finite_or_non_positive_limits_are_refused(option, value, capsys):
+    assert option in refused([option, value], capsys)
+
+
+def test_empty_token_is_refused_not_silently_disabled(capsys, monkeypatch, tmp_path):
+    assert "--token" in refused(["--token", ""], capsys, monkeypatch=monkeypatch)
+    assert "PEG_ROBOT_TOKEN" in refused([], capsys, env={"PEG_ROBOT_TOKEN": ""}, monkeypatch=monkeypatch)
+    empty = tmp_path / "token"
+    empty.write_text("\n")
+    assert "--token-file" in refused(["--token-file", str(empty)], capsys, monkeypatch=monkeypatch)
+
+
+def test_token_from_a_file(monkeypatch, tmp_path):
+    from peg_envs.robots.server import parse_args
+
+    monkeypatch.delenv("PEG_ROBOT_TOKEN", raising=False)
+    path = tmp_path / "token"
+    path.write_text("from-file\n")
+    assert parse_args(["--token-file", str(path)]).token == "from-file"
+    monkeypatch.setenv("PEG_ROBOT_TOKEN", "from-env")
+    assert parse_args([]).token == "from-env"
+    assert parse_args(["--token", "given"]).token == "given"
+
+
+def test_binding_beyond_loopback_needs_a_token_or_an_explicit_waiver(capsys, monkeypatch):
+    from peg_envs.robots.server import parse_args
+
+    error = refused(["--host", "0.0.0.0"], capsys, monkeypatch=monkeypatch)
+    assert "--host" in error and "token" in error and "--insecure-no-token" in error
+    assert parse_args(["--host", "0.0.0.0", "--token", "t"]).host == "0.0.0.0"
+    assert parse_args(["--host", "0.0.0.0", "--insecure-no-token"]).token is None
+    assert parse_args(["--host", "127.0.0.1"]).token is None
+    assert parse_args(["--host", "::1"]).token is None
+
+
+def test_negative_workspace_parses():
+    from peg_envs.robots.server import parse_args
+
+    args = parse_args(["--workspace", "-0.05,-0.2,0.0,0.55,0.0,0.15", "--max-force", "15"])
+    assert args.workspace == [-0.05, -0.2, 0.0, 0.55, 0.0, 0.15] and args.max_force == 15.0
+    args = parse_args(["--workspace=-0.05,-0.2,-0.1,0.55,0.0,0.15"])
+    assert args.workspace[2] == -0.1
+
+
+@pytest.mark.parametrize("text", ["0,0,0,1,1", "nan,0,0,1,1,1", "0,0,0,1,1,inf", "1,0,0,0,1,1", "a,b,c,d,e,f"])
+def test_bad_workspace_is_refused(text, capsys):
+    assert "--workspace" in refused(["--workspace", text], capsys)
+
+
+def test_server_process_refuses_nan_limits():
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-m", "peg_envs.robots.server", "--robot", "kinematic_robot:make_kinematic_robot",
+         "--port", "0", "--max-force", "nan"],
+        capture_output=True, text=True, timeout=60,
+        env={**__import__("os").environ, "PYTHONPATH": str(__import__("pathlib").Path(__file__).parent)},
+    )
+    assert result.returncode == 2 and "--max-force" in result.stderr and "Traceback" not in result.stderr

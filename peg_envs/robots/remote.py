@@ -9,13 +9,17 @@ Protocol, version 1
 Framing
     Every message, in both directions, is a 4-byte big-endian unsigned length ``n`` followed by ``n``
     bytes of UTF-8 JSON holding one object. ``n`` is at most :data:`MAX_MESSAGE_BYTES` (64 KiB) unless the
-    server is started with another limit. ``NaN`` and ``Infinity`` are not JSON and are refused.
+    server is started with another limit, and at most :data:`PRE_AUTH_MAX_BYTES` (1 KiB) until the connection
+    has sent one request with a valid token. Arrays and objects nest at most :data:`MAX_DEPTH` (32) levels.
+    Numbers are finite: ``NaN``, ``Infinity``, floats that overflow (``1e999``) and integers beyond 64 bits
+    are refused, in both directions (:mod:`peg_envs.robots.protocol`).
 
 Request (client to server)
     ``{"v": 1, "id": <int>, "op": <str>, "token": <str or null>, "args": {...}}``
 
-    ``v`` is the protocol version; ``id`` is echoed in the reply; ``token`` must equal the server's shared
-    token when the server has one (compared in constant time). Operations and their ``args``:
+    ``v`` is the protocol version, the integer 1 (not ``1.0``, not ``true``); ``id`` an integer, echoed in the
+    reply; ``token`` must equal the server's shared token when the server has one (compared in constant time).
+    Operations and their ``args``:
 
     ============== ============================================== ==============================
     op             args                                           result
@@ -46,50 +50,82 @@ Reply (server to client)
     in SI units and the robot's base frame, exactly the fields of :class:`~peg_envs.robots.base.ToolState`.
 
 Error codes
-    ``bad_message`` (not JSON, not an object, missing or ill-typed fields), ``too_large`` (length over the
-    limit; the server then closes that connection, because the stream can no longer be trusted),
-    ``bad_version``, ``unauthorized``, ``unknown_op``, ``out_of_range`` (wrong vector length, a non-finite
-    value, a speed over the server's protocol limit, a quaternion far from unit norm), ``busy`` (another
-    client holds the robot; the connection is closed), ``unsupported``, ``fault`` (the robot raised
-    :class:`~peg_envs.robots.base.RobotFault`; the client raises it again), ``internal``.
-    After any error other than ``too_large`` and ``busy`` the connection stays open and the server keeps
-    serving.
+    ``bad_message`` (not JSON, not an object, nested too deep, a non-finite number, missing or ill-typed
+    fields), ``too_large`` (length over the limit; the server then closes that connection, because the stream
+    can no longer be trusted), ``bad_version``, ``unauthorized`` (missing or wrong token; after
+    ``max_auth_failures`` of them the connection is closed and its host refused for ``auth_lockout`` seconds),
+    ``unknown_op``, ``out_of_range`` (wrong vector length, a non-finite value, a speed over the server's
+    protocol limit, a quaternion far from unit norm), ``busy`` (another client holds the robot, or too many
+    connections wait to log in; the connection is closed; the holder is not named), ``timeout`` (no valid
+    login within ``login_timeout``, or no request within ``idle_timeout``; the connection is closed),
+    ``unsupported``, ``fault`` (the robot raised :class:`~peg_envs.robots.base.RobotFault`, or reported a
+    non-finite state, which the server treats as a fault and answers with a stop; the client raises
+    RobotFault again), ``internal``. After any error other than ``too_large``, ``busy`` and ``timeout`` the
+    connection stays open and the server keeps serving. Error messages carry no tracebacks and are at most
+    300 characters long.
+
+Connections
+    Only a connection that has sent a request with a valid token (any request, when the server has no token)
+    holds the robot; until then it is one of at most ``max_pending`` connections waiting to log in, each for
+    at most ``login_timeout`` seconds, so a silent or slow stranger cannot take the slot. The holder is dropped
+    (and the robot stopped) after ``idle_timeout`` seconds without a whole request, or when a reply has waited
+    ``send_timeout`` seconds for it to read. Replies are sent without blocking; while a reply waits, the
+    server reads no further requests from that client.
 
 Watchdog
     Whenever the last command moved the robot (``command_twist`` with a non-zero twist) and no further
-    request arrives within the watchdog period (default :data:`DEFAULT_WATCHDOG` = 0.25 s, server option
-    ``--watchdog``), the server calls ``stop()`` on the robot. A client that disconnects also stops the robot.
+    ``command_twist`` arrives within the watchdog period (default :data:`DEFAULT_WATCHDOG` = 0.25 s, server
+    option ``--watchdog``), the server calls ``stop()`` on the robot. The server never blocks on a socket, so
+    this holds whatever the client does (silent, not reading its replies, sending garbage or half a frame):
+    ``stop()`` is called within the period plus a margin, measured by ``benchmarks/watchdog_latency.py``
+    (see docs/real_robot.md), provided the driver's calls other than ``move_to`` return within a control
+    period. A client that disconnects also stops the robot.
 """
 
 from __future__ import annotations
 
-import json
 import socket
-import struct
 from typing import Any
 
 import numpy as np
 
 from peg_envs.robots.base import Robot, RobotFault, ToolState
+from peg_envs.robots.protocol import (
+    DEFAULT_PORT,
+    DEFAULT_WATCHDOG,
+    HEADER,
+    MAX_DEPTH,
+    MAX_MESSAGE_BYTES,
+    PRE_AUTH_MAX_BYTES,
+    PROTOCOL_VERSION,
+    ProtocolError,
+    decode_payload,
+    encode_message,
+    frame_length,
+    state_from_dict,
+    state_to_dict,
+    to_json,
+)
 
-PROTOCOL_VERSION = 1
-#: default largest payload (bytes) either side accepts
-MAX_MESSAGE_BYTES = 64 * 1024
-#: default watchdog period of the server (s)
-DEFAULT_WATCHDOG = 0.25
-#: default TCP port of ``peg-robot-server``
-DEFAULT_PORT = 47011
-_HEADER = struct.Struct("!I")
-_STATE_VECTORS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
-
-
-class ProtocolError(ValueError):
-    """A message that breaks the protocol; ``code`` is one of the error codes in the module docstring."""
-
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(f"{code}: {message}")
-        self.code = code
-        self.message = message
+__all__ = [
+    "DEFAULT_PORT",
+    "DEFAULT_WATCHDOG",
+    "MAX_DEPTH",
+    "MAX_MESSAGE_BYTES",
+    "PRE_AUTH_MAX_BYTES",
+    "PROTOCOL_VERSION",
+    "ProtocolError",
+    "RemoteRobot",
+    "RemoteRobotError",
+    "RobotConnectionError",
+    "decode_payload",
+    "encode_message",
+    "frame_length",
+    "parse_address",
+    "recv_exact",
+    "state_from_dict",
+    "state_to_dict",
+]
 
 
 class RemoteRobotError(RuntimeError):
@@ -102,65 +138,6 @@ class RemoteRobotError(RuntimeError):
 
 class RobotConnectionError(ConnectionError):
     """The connection to the robot server failed or was lost; the robot's state is unknown."""
-
-
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"{name} is not valid JSON")
-
-
-def encode_message(message: dict[str, Any]) -> bytes:
-    """Serialize one message to a length-prefixed frame."""
-    payload = json.dumps(message, allow_nan=False, separators=(",", ":")).encode("utf-8")
-    return _HEADER.pack(len(payload)) + payload
-
-
-def decode_payload(payload: bytes) -> dict[str, Any]:
-    """Parse one frame's payload; raise :class:`ProtocolError` (``bad_message``) if it is not a JSON object."""
-    try:
-        message = json.loads(payload.decode("utf-8"), parse_constant=_reject_constant)
-    except (UnicodeDecodeError, ValueError) as error:
-        raise ProtocolError("bad_message", f"payload is not JSON: {error}") from None
-    if not isinstance(message, dict):
-        raise ProtocolError("bad_message", "payload must be a JSON object")
-    return message
-
-
-def frame_length(header: bytes, max_bytes: int) -> int:
-    """Length announced by a 4-byte header; raise :class:`ProtocolError` (``too_large``) over ``max_bytes``."""
-    (length,) = _HEADER.unpack(header)
-    if length > max_bytes:
-        raise ProtocolError("too_large", f"message of {length} bytes exceeds the limit of {max_bytes} bytes")
-    return length
-
-
-def _to_json(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {str(key): _to_json(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_json(item) for item in value]
-    return value
-
-
-def state_to_dict(state: ToolState) -> dict[str, Any]:
-    """JSON-ready form of a :class:`ToolState` (extras must hold JSON-compatible values or numpy arrays)."""
-    result: dict[str, Any] = {name: np.asarray(getattr(state, name), dtype=float).tolist() for name in _STATE_VECTORS}
-    result["time"] = float(state.time)
-    result["extras"] = _to_json(dict(state.extras))
-    return result
-
-
-def state_from_dict(data: dict[str, Any]) -> ToolState:
-    """Inverse of :func:`state_to_dict`; lists in ``extras`` come back as float arrays."""
-    vectors = {name: np.asarray(data[name], dtype=float) for name in _STATE_VECTORS}
-    extras = {
-        key: np.asarray(value, dtype=float) if isinstance(value, list) else value
-        for key, value in data.get("extras", {}).items()
-    }
-    return ToolState(**vectors, time=float(data["time"]), extras=extras)
 
 
 def parse_address(address: str | tuple[str, int], default_port: int = DEFAULT_PORT) -> tuple[str, int]:
@@ -239,10 +216,12 @@ class RemoteRobot(Robot):
             raise RobotConnectionError(f"connection to robot server at {self._where} is closed")
         self._next_id += 1
         request = {"v": PROTOCOL_VERSION, "id": self._next_id, "op": op, "token": self.token, "args": args}
+        # Encoded before anything is sent: a NaN argument raises ProtocolError here and the connection stays usable.
+        frame = encode_message(request)
         try:
             self._sock.settimeout(self.timeout if timeout is None else timeout)
-            self._sock.sendall(encode_message(request))
-            length = frame_length(recv_exact(self._sock, _HEADER.size), self.max_message_bytes)
+            self._sock.sendall(frame)
+            length = frame_length(recv_exact(self._sock, HEADER.size), self.max_message_bytes)
             reply = decode_payload(recv_exact(self._sock, length))
         except (OSError, ProtocolError) as error:
             self._drop()
@@ -293,7 +272,7 @@ class RemoteRobot(Robot):
 
     def configure(self, **kwargs: Any) -> ToolState:
         """Forward keyword arguments to the served robot's ``configure`` (the digital twin's hole pose)."""
-        return self._state("configure", _to_json(kwargs))
+        return self._state("configure", to_json(kwargs))
 
     def _drop(self) -> None:
         if self._sock is not None:

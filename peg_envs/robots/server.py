@@ -2,7 +2,9 @@
 
 The server wraps any local :class:`~peg_envs.robots.base.Robot` (a driver for a physical arm, the MuJoCo
 robot as a digital twin, either behind a :class:`~peg_envs.robots.safety.SafetyRobot`). It serves one client
-at a time from a single thread, so the robot is only ever touched from that thread.
+at a time from a single thread, so the robot is only ever touched from that thread. That thread never waits
+on a socket (every socket is non-blocking and replies are queued), so the watchdog fires on time whatever a
+client does; see "Connections" and "Watchdog" in :mod:`peg_envs.robots.remote`.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import functools
 import hmac
 import importlib
+import ipaddress
 import json
 import logging
 import math
@@ -27,15 +30,20 @@ from typing import Any
 import numpy as np
 
 from peg_envs.robots.base import Robot, RobotFault, ToolState
-from peg_envs.robots.remote import (
+from peg_envs.robots.protocol import (
     DEFAULT_PORT,
     DEFAULT_WATCHDOG,
+    HEADER,
     MAX_MESSAGE_BYTES,
+    PRE_AUTH_MAX_BYTES,
     PROTOCOL_VERSION,
+    STATE_VECTORS,
     ProtocolError,
     decode_payload,
     encode_message,
+    error_reply,
     frame_length,
+    non_finite_fields,
     state_to_dict,
 )
 
@@ -43,9 +51,13 @@ logger = logging.getLogger("peg_envs.robots.server")
 
 #: robots ``--robot`` knows by name; anything else is a ``module:factory`` spec
 BUILTIN_ROBOTS = {"mujoco": "peg_envs.robots.twin:make_twin"}
-_HEADER_SIZE = 4
 #: optional Robot methods the protocol forwards when the served robot has them
 _EXTENSIONS = ("tare", "reset_fault", "configure")
+#: most hosts remembered as locked out at once (the table must not grow with an attacker's addresses)
+_MAX_LOCKOUTS = 1024
+#: most bytes read and discarded from a connection being closed (so that the kernel does not reset it
+#: before the peer has read the error reply)
+_DRAIN_BYTES = 256 * 1024
 
 
 def _vector(args: dict[str, Any], name: str, size: int) -> np.ndarray:
@@ -60,11 +72,43 @@ def _vector(args: dict[str, Any], name: str, size: int) -> np.ndarray:
     return vector
 
 
-class _Client:
-    def __init__(self, sock: socket.socket, peer: str) -> None:
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a finite number above 0, got {value}")
+    return value
+
+
+def is_loopback(host: str) -> bool:
+    """Whether binding ``host`` accepts connections from this machine only (every address it names is loopback)."""
+    if not host:
+        return False  # all interfaces
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(info[4][0].split("%")[0]).is_loopback for info in infos)
+
+
+class _Connection:
+    """One accepted socket: its buffers, whether it has logged in, and its clocks (monotonic seconds)."""
+
+    def __init__(self, sock: socket.socket, peer: str, host: str, now: float) -> None:
         self.sock = sock
         self.peer = peer
-        self.buffer = bytearray()
+        self.host = host
+        self.inbox = bytearray()
+        self.outbox = bytearray()
+        self.authenticated = False
+        self.auth_failures = 0
+        self.opened = now
+        self.last_request = now
+        self.blocked_since: float | None = None  # since when a reply has waited for the peer to read
+        self.closed = False
 
 
 class RobotServer:
@@ -76,13 +120,23 @@ class RobotServer:
     :param robot: the robot to serve; the server closes it on :meth:`close`
     :param host: interface to bind; the default accepts connections from this machine only
     :param port: TCP port; 0 picks a free one
-    :param token: shared token every request must carry, or None for none
-    :param watchdog: seconds without a request, while the robot moves, after which it is stopped (s)
-    :param max_message_bytes: largest request payload accepted (bytes)
+    :param token: shared token every request must carry, or None for none (a non-empty string)
+    :param watchdog: seconds without a ``command_twist``, while the robot moves, after which it is stopped (s)
+    :param max_message_bytes: largest request payload accepted once logged in (bytes, at least 1024)
     :param max_linear_speed: requests commanding a faster linear twist are refused as out of range (m/s)
     :param max_angular_speed: requests commanding a faster angular twist are refused as out of range (rad/s)
     :param quaternion_tolerance: largest accepted deviation of a ``move_to`` quaternion's norm from 1
-    :param poll_interval: longest sleep of the event loop, which bounds how late :meth:`shutdown` is seen (s)
+    :param poll_interval: longest sleep of the event loop, which bounds how late :meth:`shutdown` and the
+        login / idle timeouts are seen (s)
+    :param login_timeout: seconds a new connection has to send a request with a valid token before it is closed
+    :param idle_timeout: seconds without a whole request after which the client is dropped and the robot stopped
+    :param send_timeout: seconds a reply may wait for the client to read it before the client is dropped and the
+        robot stopped
+    :param max_auth_failures: missing or wrong tokens on one connection before it is closed and its host locked out
+    :param auth_lockout: seconds a host is refused after ``max_auth_failures`` on one of its connections (0: none)
+    :param max_pending: connections that may wait to log in at once; more are refused as ``busy``
+    :param allow_remote_without_token: permit binding beyond loopback without a token (anyone who can reach the
+        port can then move the robot); refused otherwise
     """
 
     def __init__(
@@ -97,24 +151,52 @@ class RobotServer:
         max_angular_speed: float = 1.0,
         quaternion_tolerance: float = 1e-3,
         poll_interval: float = 0.05,
+        login_timeout: float = 5.0,
+        idle_timeout: float = 60.0,
+        send_timeout: float = 2.0,
+        max_auth_failures: int = 3,
+        auth_lockout: float = 10.0,
+        max_pending: int = 4,
+        allow_remote_without_token: bool = False,
     ) -> None:
-        if watchdog <= 0:
-            raise ValueError("watchdog must be positive")
+        if token is not None and (not isinstance(token, str) or not token):
+            raise ValueError("token must be a non-empty string, or None for no token")
+        self.watchdog = _positive("watchdog", watchdog)
+        self.max_linear_speed = _positive("max_linear_speed", max_linear_speed)
+        self.max_angular_speed = _positive("max_angular_speed", max_angular_speed)
+        self.quaternion_tolerance = _positive("quaternion_tolerance", quaternion_tolerance)
+        self.poll_interval = _positive("poll_interval", poll_interval)
+        self.login_timeout = _positive("login_timeout", login_timeout)
+        self.idle_timeout = _positive("idle_timeout", idle_timeout)
+        self.send_timeout = _positive("send_timeout", send_timeout)
+        if not (math.isfinite(auth_lockout) and auth_lockout >= 0.0):
+            raise ValueError(f"auth_lockout must be a finite number of seconds, at least 0, got {auth_lockout}")
+        self.auth_lockout = float(auth_lockout)
+        for name, count, least in (("max_message_bytes", max_message_bytes, PRE_AUTH_MAX_BYTES),
+                                   ("max_auth_failures", max_auth_failures, 1), ("max_pending", max_pending, 1)):
+            if not isinstance(count, int) or isinstance(count, bool) or count < least:
+                raise ValueError(f"{name} must be an integer of at least {least}, got {count!r}")
+        if token is None and not allow_remote_without_token and not is_loopback(host):
+            raise ValueError(
+                f"binding {host!r} exposes the robot beyond this machine: give a token, or pass "
+                "allow_remote_without_token=True to let anyone who reaches the port move the robot"
+            )
         self.robot = robot
         self.token = token
-        self.watchdog = watchdog
         self.max_message_bytes = max_message_bytes
-        self.max_linear_speed = max_linear_speed
-        self.max_angular_speed = max_angular_speed
-        self.quaternion_tolerance = quaternion_tolerance
-        self.poll_interval = poll_interval
+        self.max_auth_failures = max_auth_failures
+        self.max_pending = max_pending
         #: how often the watchdog has stopped the robot
         self.watchdog_stops = 0
+        #: missing or wrong tokens received, over all connections
+        self.auth_failures = 0
         self._listener = socket.create_server((host, port))
         self._listener.setblocking(False)
         self._selector = selectors.DefaultSelector()
-        self._selector.register(self._listener, selectors.EVENT_READ)
-        self._client: _Client | None = None
+        self._selector.register(self._listener, selectors.EVENT_READ, None)
+        self._connections: list[_Connection] = []
+        self._client: _Connection | None = None  # the connection holding the robot
+        self._lockouts: dict[str, float] = {}  # host -> monotonic time its lockout ends
         self._moving_since: float | None = None
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -122,7 +204,7 @@ class RobotServer:
             "hello": self._hello,
             "read_state": lambda args: self._result(self.robot.read_state()),
             "command_twist": self._command_twist,
-            "stop": lambda args: self._result(self.robot.stop()),
+            "stop": self._stop,
             "move_to": self._move_to,
             **{name: functools.partial(self._forward, name) for name in _EXTENSIONS},
         }
@@ -135,9 +217,19 @@ class RobotServer:
 
     # --- operations -------------------------------------------------------------------------------------
 
-    @staticmethod
-    def _result(state: ToolState) -> dict[str, Any]:
-        return {"state": state_to_dict(state)}
+    def _result(self, state: ToolState) -> dict[str, Any]:
+        data = state_to_dict(state)
+        # one sum over plain floats per reply: NaN and infinities survive addition, finite values do not overflow
+        total = data["time"]
+        for name in STATE_VECTORS:
+            total += sum(data[name])
+        if not math.isfinite(total) or (state.extras and non_finite_fields(state)):
+            bad = non_finite_fields(state) or ["state"]
+            # A NaN force would read as "no force" to every check downstream: stop now, and say why.
+            self._moving_since = None
+            self._safe_stop()
+            raise RobotFault(f"robot reported a non-finite {', '.join(bad)}; stopped it")
+        return {"state": data}
 
     def _hello(self, args: dict[str, Any]) -> dict[str, Any]:
         return {
@@ -156,6 +248,11 @@ class RobotServer:
             raise ProtocolError("out_of_range", f"angular speed above the server's limit of {self.max_angular_speed} rad/s")
         state = self.robot.command_twist(twist)
         self._moving_since = time.monotonic() if np.any(twist) else None
+        return self._result(state)
+
+    def _stop(self, args: dict[str, Any]) -> dict[str, Any]:
+        state = self.robot.stop()
+        self._moving_since = None
         return self._result(state)
 
     def _move_to(self, args: dict[str, Any]) -> dict[str, Any]:
@@ -177,37 +274,46 @@ class RobotServer:
             raise ProtocolError("out_of_range", f"{name}: {error}") from None
         return self._result(state if isinstance(state, ToolState) else self.robot.read_state())
 
+    def _token_ok(self, message: dict[str, Any]) -> bool:
+        if self.token is None:
+            return True
+        token = message.get("token")
+        return isinstance(token, str) and hmac.compare_digest(token.encode(), self.token.encode())
+
     def handle(self, message: dict[str, Any]) -> dict[str, Any]:
         """Answer one decoded request (public so that tests and in-process callers need no socket)."""
         request_id = message.get("id")
-        reply: dict[str, Any] = {"v": PROTOCOL_VERSION, "id": request_id if isinstance(request_id, int) else None}
+        request_id = request_id if type(request_id) is int else None
         try:
+            self._check_envelope(message)
+            if not self._token_ok(message):
+                raise ProtocolError("unauthorized", "missing or wrong token")
             result = self._dispatch(message)
+            return {"v": PROTOCOL_VERSION, "id": request_id, "ok": True, "result": result}
         except ProtocolError as error:
-            return {**reply, "ok": False, "error": {"code": error.code, "message": error.message}}
+            return error_reply(request_id, error.code, error.message)
         except RobotFault as error:
             self._moving_since = None
-            return {**reply, "ok": False, "error": {"code": "fault", "message": str(error)}}
+            return error_reply(request_id, "fault", str(error))
         except Exception as error:  # a driver bug must not take the server (and the watchdog) down
-            logger.exception("robot raised while handling %r", message.get("op"))
-            return {**reply, "ok": False, "error": {"code": "internal", "message": f"{type(error).__name__}: {error}"}}
-        return {**reply, "ok": True, "result": result}
+            logger.exception("robot raised while handling %r", str(message.get("op"))[:40])
+            return error_reply(request_id, "internal", f"{type(error).__name__}: {error}")
+
+    @staticmethod
+    def _check_envelope(message: dict[str, Any]) -> None:
+        # type() rather than isinstance(): True and 1.0 compare equal to 1 but are not the version
+        if type(message.get("v")) is not int or message["v"] != PROTOCOL_VERSION:
+            raise ProtocolError("bad_version", f"this server speaks protocol version {PROTOCOL_VERSION} (the integer)")
+        if type(message.get("id")) is not int:
+            raise ProtocolError("bad_message", "'id' must be an integer")
 
     def _dispatch(self, message: dict[str, Any]) -> dict[str, Any]:
-        if message.get("v") != PROTOCOL_VERSION:
-            raise ProtocolError("bad_version", f"this server speaks protocol version {PROTOCOL_VERSION}")
-        if not isinstance(message.get("id"), int) or isinstance(message.get("id"), bool):
-            raise ProtocolError("bad_message", "'id' must be an integer")
-        if self.token is not None:
-            token = message.get("token")
-            if not isinstance(token, str) or not hmac.compare_digest(token.encode(), self.token.encode()):
-                raise ProtocolError("unauthorized", "missing or wrong token")
         op, args = message.get("op"), message.get("args", {})
         if not isinstance(args, dict):
             raise ProtocolError("bad_message", "'args' must be an object")
         handler = self._handlers.get(op) if isinstance(op, str) else None
         if handler is None:
-            raise ProtocolError("unknown_op", f"unknown op {op!r}; known: {', '.join(self._handlers)}")
+            raise ProtocolError("unknown_op", f"unknown op {str(op)[:40]!r}; known: {', '.join(self._handlers)}")
         return handler(args)
 
     # --- event loop -------------------------------------------------------------------------------------
@@ -219,14 +325,30 @@ class RobotServer:
                 timeout = self.poll_interval
                 if self._moving_since is not None:
                     timeout = min(timeout, max(0.0, self._moving_since + self.watchdog - time.monotonic()))
-                for key, _ in self._selector.select(timeout):
-                    if key.fileobj is self._listener:
+                for key, mask in self._selector.select(timeout):
+                    if key.data is None:
                         self._accept()
-                    elif self._client is not None:
-                        self._read(self._client)
+                    else:
+                        self._service(key.data, mask)
+                    self._check_watchdog()
                 self._check_watchdog()
+                self._check_timeouts(time.monotonic())
         finally:
-            self._disconnect("server shutting down")
+            for connection in list(self._connections):
+                self._close(connection, "server shutting down")
+
+    def _service(self, connection: _Connection, mask: int) -> None:
+        # Nothing a peer sends may end the loop: an unexpected error drops that peer, never the server.
+        try:
+            if mask & selectors.EVENT_WRITE:
+                self._flush(connection)
+            if mask & selectors.EVENT_READ and not connection.closed:
+                self._receive(connection)
+            if not connection.closed and not connection.outbox:
+                self._process(connection)
+        except Exception:
+            logger.exception("dropping %s after an unexpected error", connection.peer)
+            self._close(connection, "server error")
 
     def _check_watchdog(self) -> None:
         if self._moving_since is not None and time.monotonic() - self._moving_since > self.watchdog:
@@ -234,6 +356,15 @@ class RobotServer:
             self.watchdog_stops += 1
             logger.warning("no command for %.3f s while moving: stopping the robot (watchdog)", self.watchdog)
             self._safe_stop()
+
+    def _check_timeouts(self, now: float) -> None:
+        for connection in list(self._connections):
+            if connection.blocked_since is not None and now - connection.blocked_since > self.send_timeout:
+                self._close(connection, f"did not read its replies for {self.send_timeout:g} s")
+            elif not connection.authenticated and now - connection.opened > self.login_timeout:
+                self._close(connection, "no valid login", ("timeout", f"no valid login within {self.login_timeout:g} s"))
+            elif connection.authenticated and now - connection.last_request > self.idle_timeout:
+                self._close(connection, "idle", ("timeout", f"no request for {self.idle_timeout:g} s"))
 
     def _safe_stop(self) -> None:
         try:
@@ -244,94 +375,174 @@ class RobotServer:
     def _accept(self) -> None:
         try:
             sock, peer = self._listener.accept()
-        except BlockingIOError:
+        except (BlockingIOError, InterruptedError):
             return
-        peer_name = f"{peer[0]}:{peer[1]}"
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        if self._client is not None:
-            logger.warning("refusing %s: %s holds the robot", peer_name, self._client.peer)
-            self._send_and_close(sock, {"code": "busy", "message": f"another client ({self._client.peer}) holds the robot"})
+        except OSError as error:  # e.g. out of file descriptors: keep serving the client we have
+            logger.warning("accept failed: %s", error)
             return
-        logger.info("client %s connected", peer_name)
+        now = time.monotonic()
         sock.setblocking(False)
-        self._client = _Client(sock, peer_name)
-        self._selector.register(sock, selectors.EVENT_READ)
-
-    def _send_and_close(self, sock: socket.socket, error: dict[str, str]) -> None:
+        host = str(peer[0])
+        connection = _Connection(sock, f"{host}:{peer[1]}", host, now)
         try:
-            sock.settimeout(1.0)
-            sock.sendall(encode_message({"v": PROTOCOL_VERSION, "id": None, "ok": False, "error": error}))
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:
+            pass
+        locked_until = self._lockouts.get(host)
+        if locked_until is not None and locked_until > now:
+            self._refuse(connection, "unauthorized", "too many wrong tokens from this host; try again later")
+            return
+        pending = sum(1 for other in self._connections if not other.authenticated)
+        if pending >= self.max_pending:
+            self._refuse(connection, "busy", "too many connections waiting to log in")
+            return
+        logger.info("connection from %s", connection.peer)
+        self._connections.append(connection)
+        self._selector.register(sock, selectors.EVENT_READ, connection)
+
+    def _receive(self, connection: _Connection) -> None:
+        try:
+            data = connection.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError as error:
+            self._close(connection, f"receive failed: {error}")
+            return
+        if not data:
+            self._close(connection, "peer closed the connection")
+            return
+        connection.inbox.extend(data)
+
+    def _process(self, connection: _Connection) -> None:
+        """Answer the whole requests in the connection's inbox, until one reply cannot be sent at once."""
+        while not connection.closed and not connection.outbox and len(connection.inbox) >= HEADER.size:
+            limit = self.max_message_bytes if connection.authenticated else min(PRE_AUTH_MAX_BYTES, self.max_message_bytes)
+            try:
+                length = frame_length(bytes(connection.inbox[: HEADER.size]), limit)
+            except ProtocolError as error:
+                if not connection.authenticated:
+                    error = ProtocolError(error.code, f"{error.message} before a valid login")
+                self._close(connection, error.message, (error.code, error.message))
+                return
+            if len(connection.inbox) < HEADER.size + length:
+                return
+            payload = bytes(connection.inbox[HEADER.size : HEADER.size + length])
+            del connection.inbox[: HEADER.size + length]
+            self._answer(connection, payload)
+            self._check_watchdog()
+
+    def _answer(self, connection: _Connection, payload: bytes) -> None:
+        connection.last_request = time.monotonic()
+        try:
+            message = decode_payload(payload)
+        except ProtocolError as error:
+            self._queue(connection, error_reply(None, error.code, error.message))
+            return
+        if not self._token_ok(message):
+            self.auth_failures += 1
+            connection.auth_failures += 1
+            request_id = message.get("id") if type(message.get("id")) is int else None
+            logger.warning("%s: missing or wrong token (%d on this connection)", connection.peer, connection.auth_failures)
+            if connection.auth_failures >= self.max_auth_failures:
+                self._lock_out(connection.host)
+                self._close(connection, "too many wrong tokens", ("unauthorized", "missing or wrong token; closing"))
+            else:
+                self._queue(connection, error_reply(request_id, "unauthorized", "missing or wrong token"))
+            return
+        if not connection.authenticated:
+            if self._client is not None:
+                self._close(connection, "robot held by another client", ("busy", "another client holds the robot"))
+                return
+            try:
+                self._check_envelope(message)
+            except ProtocolError as error:
+                self._queue(connection, error_reply(None, error.code, error.message))
+                return
+            connection.authenticated = True
+            self._client = connection
+            logger.info("client %s logged in: it holds the robot", connection.peer)
+        reply = self.handle(message)
+        if not reply["ok"]:
+            logger.info("%s: refused (%s) %s", connection.peer, reply["error"]["code"], reply["error"]["message"])
+        self._queue(connection, reply)
+
+    def _lock_out(self, host: str) -> None:
+        if self.auth_lockout <= 0.0:
+            return
+        now = time.monotonic()
+        if len(self._lockouts) >= _MAX_LOCKOUTS:
+            self._lockouts = {key: until for key, until in self._lockouts.items() if until > now}
+            while len(self._lockouts) >= _MAX_LOCKOUTS:
+                del self._lockouts[min(self._lockouts, key=self._lockouts.__getitem__)]
+        self._lockouts[host] = now + self.auth_lockout
+
+    def _queue(self, connection: _Connection, reply: dict[str, Any]) -> None:
+        try:
+            frame = encode_message(reply)
+        except ProtocolError as error:  # e.g. a driver's extras JSON cannot carry: an error reply, not a crash
+            request_id = reply.get("id") if type(reply.get("id")) is int else None
+            frame = encode_message(error_reply(request_id, "internal", f"reply could not be encoded: {error.message}"))
+        connection.outbox.extend(frame)
+        self._flush(connection)
+
+    def _flush(self, connection: _Connection) -> None:
+        """Send what the socket takes now; while anything is left, wait for it to be writable and read nothing."""
+        if connection.outbox:
+            try:
+                sent = connection.sock.send(connection.outbox)
+            except (BlockingIOError, InterruptedError):
+                sent = 0
+            except OSError as error:
+                self._close(connection, f"send failed: {error}")
+                return
+            del connection.outbox[:sent]
+        if connection.outbox:
+            if connection.blocked_since is None:
+                connection.blocked_since = time.monotonic()
+                self._selector.modify(connection.sock, selectors.EVENT_WRITE, connection)
+        elif connection.blocked_since is not None:
+            connection.blocked_since = None
+            self._selector.modify(connection.sock, selectors.EVENT_READ, connection)
+
+    def _refuse(self, connection: _Connection, code: str, message: str) -> None:
+        logger.info("refusing %s: %s", connection.peer, message)
+        self._send_final(connection.sock, code, message)
+
+    def _send_final(self, sock: socket.socket, code: str, message: str) -> None:
+        """Best effort, never blocking: one error reply, then close (after draining what the peer had sent)."""
+        try:
+            sock.send(encode_message(error_reply(None, code, message)))
+            sock.shutdown(socket.SHUT_WR)
+            drained = 0
+            while drained < _DRAIN_BYTES:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    break
+                drained += len(chunk)
         except OSError:
             pass
         sock.close()
 
-    def _read(self, client: _Client) -> None:
+    def _close(self, connection: _Connection, reason: str, error: tuple[str, str] | None = None) -> None:
+        if connection.closed:
+            return
+        connection.closed = True
+        holder = connection is self._client
+        logger.info("closing %s (%s)%s", connection.peer, reason, ": stopping the robot" if holder else "")
         try:
-            data = client.sock.recv(65536)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError as error:
-            self._disconnect(f"receive failed: {error}")
-            return
-        if not data:
-            self._disconnect("client closed the connection")
-            return
-        client.buffer.extend(data)
-        while len(client.buffer) >= _HEADER_SIZE:
-            try:
-                length = frame_length(bytes(client.buffer[:_HEADER_SIZE]), self.max_message_bytes)
-            except ProtocolError as error:
-                logger.warning("%s: %s", client.peer, error)
-                self._drop_client(error.code, error.message)
-                return
-            if len(client.buffer) < _HEADER_SIZE + length:
-                return
-            payload = bytes(client.buffer[_HEADER_SIZE : _HEADER_SIZE + length])
-            del client.buffer[: _HEADER_SIZE + length]
-            try:
-                reply = self.handle(decode_payload(payload))
-            except ProtocolError as error:
-                reply = {"v": PROTOCOL_VERSION, "id": None, "ok": False}
-                reply["error"] = {"code": error.code, "message": error.message}
-            if not reply["ok"]:
-                logger.info("%s: refused (%s) %s", client.peer, reply["error"]["code"], reply["error"]["message"])
-            if not self._send(client, reply):
-                return
-
-    def _send(self, client: _Client, reply: dict[str, Any]) -> bool:
-        try:
-            frame = encode_message(reply)
-        except ValueError as error:  # e.g. a NaN in the robot's state
-            frame = encode_message({**reply, "ok": False, "error": {"code": "internal", "message": str(error)}})
-        try:
-            client.sock.settimeout(5.0)
-            client.sock.sendall(frame)
-            client.sock.setblocking(False)
-        except OSError as error:
-            self._disconnect(f"send failed: {error}")
-            return False
-        return True
-
-    def _drop_client(self, code: str, message: str) -> None:
-        client = self._client
-        if client is None:
-            return
-        self._selector.unregister(client.sock)
-        self._client = None
-        self._send_and_close(client.sock, {"code": code, "message": message})
-        self._moving_since = None
-        self._safe_stop()
-
-    def _disconnect(self, reason: str) -> None:
-        client = self._client
-        if client is None:
-            return
-        logger.info("client %s left (%s): stopping the robot", client.peer, reason)
-        self._selector.unregister(client.sock)
-        client.sock.close()
-        self._client = None
-        self._moving_since = None
-        self._safe_stop()
+            self._selector.unregister(connection.sock)
+        except (KeyError, ValueError):
+            pass
+        if connection in self._connections:
+            self._connections.remove(connection)
+        if error is not None and not connection.outbox:
+            self._send_final(connection.sock, *error)
+        else:
+            connection.sock.close()
+        if holder:
+            self._client = None
+            self._moving_since = None
+            self._safe_stop()
 
     def shutdown(self) -> None:
         """Ask :meth:`serve_forever` to return (from any thread); returns at once."""
@@ -349,7 +560,8 @@ class RobotServer:
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
-        self._disconnect("server closed")
+        for connection in list(self._connections):
+            self._close(connection, "server closed")
         self._selector.close()
         self._listener.close()
         self._safe_stop()
@@ -379,14 +591,68 @@ def _robot_arg(text: str) -> tuple[str, Any]:
     return key.replace("-", "_"), _parse_value(value)
 
 
-def _floats(count: int) -> Callable[[str], list[float]]:
-    def parse(text: str) -> list[float]:
-        values = [float(item) for item in text.split(",")]
-        if len(values) != count or not all(math.isfinite(value) for value in values):
-            raise argparse.ArgumentTypeError(f"expected {count} comma-separated finite numbers, got {text!r}")
-        return values
+def _number(text: str, least: float, inclusive: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < least or (value == least and not inclusive):
+        bound = f"at least {least:g}" if inclusive else f"above {least:g}"
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    return _number(text, 0.0, inclusive=False)
+
+
+def _non_negative_float(text: str) -> float:
+    return _number(text, 0.0, inclusive=True)
+
+
+def _int_at_least(least: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer of at least {least}, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"expected an integer of at least {least}, got {text!r}")
+        return value
 
     return parse
+
+
+def _workspace(text: str) -> list[float]:
+    try:
+        values = [float(item) for item in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 6 or not all(math.isfinite(value) for value in values):
+        raise argparse.ArgumentTypeError(f"expected 6 comma-separated finite numbers, got {text!r}")
+    if any(low > high for low, high in zip(values[:3], values[3:])):
+        raise argparse.ArgumentTypeError(f"each minimum must be at most its maximum (XMIN,YMIN,ZMIN,XMAX,...), got {text!r}")
+    return values
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that takes values starting with '-' (``--workspace -0.05,...``) for the options in
+    :attr:`dash_values`: argparse alone reads such a value as an unknown option unless it is one plain number."""
+
+    dash_values = ("--workspace",)
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[no-untyped-def, override]
+        argv = list(sys.argv[1:] if args is None else args)
+        joined: list[str] = []
+        index = 0
+        while index < len(argv):
+            if argv[index] in self.dash_values and index + 1 < len(argv) and argv[index + 1].startswith("-"):
+                joined.append(f"{argv[index]}={argv[index + 1]}")
+                index += 2
+            else:
+                joined.append(argv[index])
+                index += 1
+        return super().parse_known_args(joined, namespace)
 
 
 def load_robot(spec: str, kwargs: dict[str, Any] | None = None) -> Robot:
@@ -404,10 +670,11 @@ def load_robot(spec: str, kwargs: dict[str, Any] | None = None) -> Robot:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``peg-robot-server`` argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="peg-robot-server",
         description="Serve a local Robot (a physical arm's driver, or the MuJoCo digital twin) to a remote "
-        f"PegRealEnv / RemoteRobot over TCP, protocol version {PROTOCOL_VERSION} (see peg_envs.robots.remote).",
+        f"PegRealEnv / RemoteRobot over TCP, protocol version {PROTOCOL_VERSION} (see peg_envs.robots.remote). "
+        "Security: see the 'Security' section of docs/real_robot.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument(
@@ -425,30 +692,76 @@ def build_parser() -> argparse.ArgumentParser:
         help="keyword argument for the robot factory, repeatable; VALUE is parsed as JSON when it can be "
         "(e.g. --robot-arg shape=square --robot-arg seed=3 --robot-arg 'hole_position=[0,0,0]')",
     )
-    parser.add_argument("--host", default="127.0.0.1", help="interface to bind; 0.0.0.0 exposes the robot to the network")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="TCP port; 0 picks a free port (printed at start)")
     parser.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to bind; anything but a loopback address (e.g. 0.0.0.0) exposes the robot to the network "
+        "and needs a token (or --insecure-no-token)",
+    )
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="TCP port; 0 picks a free port (printed at start)")
+    auth = parser.add_argument_group(
+        "authentication",
+        "the token is taken from --token, else --token-file, else the PEG_ROBOT_TOKEN environment variable; "
+        "without any of them no token is asked, which is allowed on a loopback --host only",
+    )
+    auth.add_argument(
         "--token",
         default=argparse.SUPPRESS,
-        help="shared token every request must carry; without this option the PEG_ROBOT_TOKEN environment "
-        "variable is used (it keeps the token out of the process list), and without that no token is asked",
+        help="shared token every request must carry (visible in the process list: prefer --token-file or "
+        "PEG_ROBOT_TOKEN)",
+    )
+    auth.add_argument("--token-file", default=None, metavar="PATH", help="file whose first line is the token")
+    auth.add_argument(
+        "--insecure-no-token",
+        action="store_true",
+        help="allow a --host beyond loopback without a token: anyone who can reach the port can move the robot",
+    )
+    auth.add_argument(
+        "--max-auth-failures",
+        type=_int_at_least(1),
+        default=3,
+        help="wrong tokens on one connection before it is closed and its host locked out",
+    )
+    auth.add_argument(
+        "--auth-lockout",
+        type=_non_negative_float,
+        default=10.0,
+        help="seconds a host is refused after --max-auth-failures wrong tokens (0: no lockout)",
+    )
+    timing = parser.add_argument_group("timeouts")
+    timing.add_argument(
+        "--watchdog",
+        type=_positive_float,
+        default=DEFAULT_WATCHDOG,
+        help="seconds without a command_twist while the robot moves after which the server stops it",
+    )
+    timing.add_argument(
+        "--login-timeout",
+        type=_positive_float,
+        default=5.0,
+        help="seconds a new connection has to send a request with a valid token",
+    )
+    timing.add_argument(
+        "--idle-timeout",
+        type=_positive_float,
+        default=60.0,
+        help="seconds without a request after which the client is dropped and the robot stopped",
     )
     parser.add_argument(
-        "--watchdog",
-        type=float,
-        default=DEFAULT_WATCHDOG,
-        help="seconds without a request while the robot moves after which the server stops it",
+        "--max-message-bytes",
+        type=_int_at_least(PRE_AUTH_MAX_BYTES),
+        default=MAX_MESSAGE_BYTES,
+        help="largest request accepted (bytes)",
     )
-    parser.add_argument("--max-message-bytes", type=int, default=MAX_MESSAGE_BYTES, help="largest request accepted (bytes)")
     parser.add_argument(
         "--max-linear-speed",
-        type=float,
+        type=_positive_float,
         default=0.1,
         help="twists faster than this are refused as out of range (m/s)",
     )
     parser.add_argument(
         "--max-angular-speed",
-        type=float,
+        type=_positive_float,
         default=1.0,
         help="twists turning faster than this are refused as out of range (rad/s)",
     )
@@ -456,50 +769,103 @@ def build_parser() -> argparse.ArgumentParser:
         "safety layer",
         "any of these wraps the robot in peg_envs.robots.safety.SafetyRobot, which stops on a fault and refuses "
         "commands until a client sends reset_fault; a limit not given takes SafetyRobot's default (20 N, 2 N m, "
-        "no workspace bound, 0.05 m/s, 0.5 rad/s)",
+        "no workspace bound, 0.05 m/s, 0.5 rad/s, tare below 5 N)",
     )
-    safety.add_argument("--max-force", type=float, default=None, help="largest tool force before a fault stop (N)")
-    safety.add_argument("--max-torque", type=float, default=None, help="largest tool torque before a fault stop (N m)")
+    safety.add_argument("--max-force", type=_positive_float, default=None, help="largest tool force before a fault stop (N)")
+    safety.add_argument(
+        "--max-torque", type=_positive_float, default=None, help="largest tool torque before a fault stop (N m)"
+    )
+    safety.add_argument(
+        "--max-tare-force",
+        type=_positive_float,
+        default=None,
+        help="tare is refused while the force reading is above this (N): re-taring under load would hide the load",
+    )
     safety.add_argument(
         "--workspace",
-        type=_floats(6),
+        type=_workspace,
         default=None,
         metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
-        help="box the tool point must stay in, base frame (m)",
+        help="box the tool point must stay in, base frame (m); negative values need no '='",
     )
     parser.add_argument("--verbose", "-v", action="store_true", help="log every connection and refused request")
     return parser
 
 
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse and check the command line of ``peg-robot-server``; ``args.token`` is the resolved token or None.
+
+    Exits with status 2 and a message naming the option on any bad value, an empty token, or a ``--host``
+    beyond loopback without a token or ``--insecure-no-token``.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if hasattr(args, "token"):
+        if not args.token:
+            parser.error("--token must not be empty (omit it to use --token-file or PEG_ROBOT_TOKEN)")
+        token: str | None = args.token
+    elif args.token_file is not None:
+        try:
+            with open(args.token_file, encoding="utf-8") as handle:
+                token = handle.readline().strip()
+        except OSError as error:
+            parser.error(f"--token-file: cannot read {args.token_file}: {error.strerror}")
+        if not token:
+            parser.error(f"--token-file: {args.token_file} holds no token on its first line")
+    elif "PEG_ROBOT_TOKEN" in os.environ:
+        token = os.environ["PEG_ROBOT_TOKEN"]
+        if not token:
+            parser.error("PEG_ROBOT_TOKEN is set but empty; unset it to run without a token on loopback")
+    else:
+        token = None
+    if token is None and not args.insecure_no_token and not is_loopback(args.host):
+        parser.error(
+            f"--host {args.host} exposes the robot beyond this machine without a token: give one (--token-file, "
+            "PEG_ROBOT_TOKEN), or pass --insecure-no-token to let anyone who reaches the port move the robot"
+        )
+    args.token = token
+    return args
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``peg-robot-server``."""
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
     robot = load_robot(args.robot, dict(args.robot_arg))
-    if args.max_force is not None or args.max_torque is not None or args.workspace is not None:
+    limits: dict[str, Any] = {}
+    if args.max_force is not None:
+        limits["max_force"] = args.max_force
+    if args.max_torque is not None:
+        limits["max_torque"] = args.max_torque
+    if args.max_tare_force is not None:
+        limits["max_tare_force"] = args.max_tare_force
+    if args.workspace is not None:
+        limits["workspace_low"], limits["workspace_high"] = args.workspace[:3], args.workspace[3:]
+    if limits:
         from peg_envs.robots.safety import SafetyRobot
 
-        limits: dict[str, Any] = {}
-        if args.max_force is not None:
-            limits["max_force"] = args.max_force
-        if args.max_torque is not None:
-            limits["max_torque"] = args.max_torque
-        if args.workspace is not None:
-            limits["workspace_low"], limits["workspace_high"] = args.workspace[:3], args.workspace[3:]
         robot = SafetyRobot(robot, **limits)
     server = RobotServer(
         robot,
         host=args.host,
         port=args.port,
-        token=getattr(args, "token", None) or os.environ.get("PEG_ROBOT_TOKEN") or None,
+        token=args.token,
         watchdog=args.watchdog,
         max_message_bytes=args.max_message_bytes,
         max_linear_speed=args.max_linear_speed,
         max_angular_speed=args.max_angular_speed,
+        login_timeout=args.login_timeout,
+        idle_timeout=args.idle_timeout,
+        max_auth_failures=args.max_auth_failures,
+        auth_lockout=args.auth_lockout,
+        allow_remote_without_token=args.insecure_no_token,
     )
     # SIGTERM (what test harnesses and service managers send) must stop the robot like Ctrl-C does.
     signal.signal(signal.SIGTERM, lambda signum, frame: server.shutdown())
     host, port = server.address
+    if not is_loopback(args.host):
+        print(f"peg-robot-server: {args.host} is reachable from the network; the token authenticates but does not "
+              "encrypt (see the Security section of docs/real_robot.md)", file=sys.stderr, flush=True)
     print(f"peg-robot-server: serving {type(robot).__name__} on {host}:{port} (protocol {PROTOCOL_VERSION})", flush=True)
     try:
         server.serve_forever()
