@@ -90,3 +90,83 @@ def test_fault_of_wrapped_robot_is_latched():
 def test_bad_workspace_rejected():
     with pytest.raises(ValueError):
         SafetyRobot(KinematicRobot(), workspace_low=[0, 0, 1], workspace_high=[1, 1, 0])
+
+
+# --- issue 14: tare, non-finite readings, validated limits ---------------------------------------------
+
+
+class TaringRobot(KinematicRobot):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.offset = 0.0
+        self.tares = 0
+        self.nan_field = None
+
+    def read_state(self):
+        state = super().read_state()
+        state.force[2] -= self.offset
+        if self.nan_field is not None:
+            getattr(state, self.nan_field)[0] = np.nan
+        return state
+
+    def tare(self):
+        self.tares += 1
+        self.offset += self.stiffness * max(0.0, self.floor_z - self.position[2])
+
+
+def test_tare_refused_under_load_and_while_faulted():
+    robot = TaringRobot(position=[0.0, 0.0, -0.021], floor_z=0.0, stiffness=2000.0)  # pressed in: 42 N
+    safe = SafetyRobot(robot, max_force=1e3, max_tare_force=5.0)
+    with pytest.raises(RobotFault, match="tare refused"):
+        safe.tare()
+    assert robot.tares == 0
+    assert safe.read_state().force[2] == pytest.approx(42.0)  # the load still reads as a load
+    robot.position[2] = -0.001  # 2 N: below the tare limit
+    safe.tare()
+    assert robot.tares == 1
+    safe._trip("test fault")
+    with pytest.raises(RobotFault, match="latched"):
+        safe.tare()
+    assert robot.tares == 1
+
+
+@pytest.mark.parametrize("field", ["force", "torque", "position", "quaternion", "linear_velocity", "angular_velocity"])
+def test_non_finite_reading_is_a_fault(field):
+    robot, safe = TaringRobot(position=[0.0, 0.0, 0.01]), None
+    safe = SafetyRobot(robot)
+    robot.nan_field = field
+    with pytest.raises(RobotFault, match="non-finite"):
+        safe.command_twist(np.zeros(6))
+    assert safe.faulted and "non-finite" in safe.fault
+
+
+def test_infinite_force_is_a_fault_not_a_pass():
+    robot = TaringRobot(position=[0.0, 0.0, 0.01])
+    safe = SafetyRobot(robot)
+    robot.offset = -np.inf
+    with pytest.raises(RobotFault, match="non-finite"):
+        safe.command_twist(np.zeros(6))
+    with pytest.raises(RobotFault):
+        safe.tare()
+
+
+def test_non_finite_move_to_target_is_refused():
+    robot, safe = make()
+    with pytest.raises(RobotFault, match="malformed"):
+        safe.move_to(np.array([0.0, 0.0, 0.02]), np.array([np.nan, 0.0, 0.0, 0.0]))
+    assert robot.position[2] == pytest.approx(0.001)
+
+
+@pytest.mark.parametrize(
+    "option",
+    ["max_linear_speed", "max_angular_speed", "max_force", "max_torque", "measured_speed_factor", "max_tare_force"],
+)
+@pytest.mark.parametrize("value", [np.nan, np.inf, -1.0, 0.0])
+def test_non_finite_or_non_positive_limits_rejected(option, value):
+    with pytest.raises(ValueError, match=option):
+        SafetyRobot(KinematicRobot(), **{option: value})
+
+
+def test_non_finite_workspace_rejected():
+    with pytest.raises(ValueError, match="workspace_low"):
+        SafetyRobot(KinematicRobot(), workspace_low=[np.nan, 0, 0], workspace_high=[1, 1, 1])

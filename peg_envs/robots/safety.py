@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,6 +21,10 @@ class SafetyRobot(Robot):
     stopped, :meth:`command_twist` and :meth:`move_to` raise RobotFault until :meth:`reset_fault` is called.
     :meth:`stop` and :meth:`read_state` always go through (stopping and looking are always safe);
     a violation seen by :meth:`read_state` latches the fault but returns the state instead of raising.
+    A non-finite number (NaN, infinity) anywhere in a reading is a violation: a NaN force compares as
+    "not above the limit", so it must never be read as no force. :meth:`tare` is refused while a fault is
+    latched and while the force reads above ``max_tare_force``: zeroing the sensor under load would make
+    the load read as zero and the force limit protect nothing.
 
     :param robot: the robot to guard
     :param workspace_low: lower corner of the box the tool point must stay in, base frame (m); None: unbounded
@@ -30,6 +35,8 @@ class SafetyRobot(Robot):
     :param max_torque: largest norm of the external torque on the tool (N m)
     :param measured_speed_factor: a measured speed above this multiple of its limit is a fault too
         (contact can make the measured speed overshoot the commanded one a little)
+    :param max_tare_force: :meth:`tare` is refused while the norm of the force reading is above this (N); set it
+        above what the untared sensor reads with the tool at rest and free of contact
     """
 
     def __init__(
@@ -42,18 +49,35 @@ class SafetyRobot(Robot):
         max_force: float = 20.0,
         max_torque: float = 2.0,
         measured_speed_factor: float = 2.0,
+        max_tare_force: float = 5.0,
     ) -> None:
         self.robot = robot
+        for name, corner in (("workspace_low", workspace_low), ("workspace_high", workspace_high)):
+            if corner is not None:
+                values = np.asarray(corner, dtype=float)
+                if values.shape != (3,) or not np.all(np.isfinite(values)):
+                    raise ValueError(f"{name} must be 3 finite numbers (m), or None for unbounded; got {corner!r}")
         self.workspace_low = np.full(3, -np.inf) if workspace_low is None else np.asarray(workspace_low, dtype=float)
         self.workspace_high = np.full(3, np.inf) if workspace_high is None else np.asarray(workspace_high, dtype=float)
-        shapes_ok = self.workspace_low.shape == (3,) and self.workspace_high.shape == (3,)
-        if not shapes_ok or np.any(self.workspace_low > self.workspace_high):
-            raise ValueError("workspace_low and workspace_high must be 3-vectors with low <= high")
-        self.max_linear_speed = max_linear_speed
-        self.max_angular_speed = max_angular_speed
-        self.max_force = max_force
-        self.max_torque = max_torque
-        self.measured_speed_factor = measured_speed_factor
+        if np.any(self.workspace_low > self.workspace_high):
+            raise ValueError("workspace_low must be at most workspace_high on every axis")
+        limits = {
+            "max_linear_speed": max_linear_speed,
+            "max_angular_speed": max_angular_speed,
+            "max_force": max_force,
+            "max_torque": max_torque,
+            "measured_speed_factor": measured_speed_factor,
+            "max_tare_force": max_tare_force,
+        }
+        for name, value in limits.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number above 0, got {value!r}")
+        self.max_linear_speed = float(max_linear_speed)
+        self.max_angular_speed = float(max_angular_speed)
+        self.max_force = float(max_force)
+        self.max_torque = float(max_torque)
+        self.measured_speed_factor = float(measured_speed_factor)
+        self.max_tare_force = float(max_tare_force)
         self.control_period = robot.control_period
         #: why the robot was stopped, or None while no fault is latched
         self.fault: str | None = None
@@ -68,16 +92,31 @@ class SafetyRobot(Robot):
     def _in_workspace(self, position: np.ndarray) -> bool:
         return bool(np.all(position >= self.workspace_low) and np.all(position <= self.workspace_high))
 
+    @staticmethod
+    def _non_finite(state: ToolState) -> str | None:
+        fields = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
+        bad = [name for name in fields if not np.all(np.isfinite(np.asarray(getattr(state, name), dtype=float)))]
+        if not math.isfinite(float(state.time)):
+            bad.append("time")
+        if not bad:
+            return None
+        return "non-finite reading from the robot: " + ", ".join(
+            f"{name} {np.asarray(getattr(state, name)).tolist()}" for name in bad
+        )
+
     def _violation(self, state: ToolState) -> str | None:
+        reason = self._non_finite(state)
+        if reason is not None:
+            return reason
         force, torque = float(np.linalg.norm(state.force)), float(np.linalg.norm(state.torque))
-        if force > self.max_force:
+        if not force <= self.max_force:
             return f"force {force:.3g} N above the limit of {self.max_force} N"
-        if torque > self.max_torque:
+        if not torque <= self.max_torque:
             return f"torque {torque:.3g} N m above the limit of {self.max_torque} N m"
         speed, turn = float(np.linalg.norm(state.linear_velocity)), float(np.linalg.norm(state.angular_velocity))
-        if speed > self.measured_speed_factor * self.max_linear_speed:
+        if not speed <= self.measured_speed_factor * self.max_linear_speed:
             return f"measured speed {speed:.3g} m/s above {self.measured_speed_factor} x the limit"
-        if turn > self.measured_speed_factor * self.max_angular_speed:
+        if not turn <= self.measured_speed_factor * self.max_angular_speed:
             return f"measured angular speed {turn:.3g} rad/s above {self.measured_speed_factor} x the limit"
         if not self._in_workspace(np.asarray(state.position)):
             return f"tool at {np.round(state.position, 4).tolist()} m left the workspace"
@@ -117,6 +156,9 @@ class SafetyRobot(Robot):
         if np.linalg.norm(twist[3:]) > self.max_angular_speed:
             raise self._trip(f"commanded angular speed above the limit of {self.max_angular_speed} rad/s")
         current = self._last if self._last is not None else self.read_state()
+        reason = self._non_finite(current)
+        if reason is not None:
+            raise self._trip(reason)
         if not self._in_workspace(np.asarray(current.position) + twist[:3] * self.control_period):
             raise self._trip(f"command would leave the workspace from {np.round(current.position, 4).tolist()} m")
         try:
@@ -131,6 +173,9 @@ class SafetyRobot(Robot):
 
     def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
         self._refuse_if_faulted()
+        target = np.concatenate([np.ravel(np.asarray(position, dtype=float)), np.ravel(np.asarray(quaternion, dtype=float))])
+        if target.shape != (7,) or not np.all(np.isfinite(target)):
+            raise self._trip(f"malformed move_to target {target.tolist()}")
         if not self._in_workspace(np.asarray(position, dtype=float)):
             raise self._trip(f"move_to target {np.asarray(position).tolist()} m outside the workspace")
         try:
@@ -140,7 +185,19 @@ class SafetyRobot(Robot):
         return self._checked(state)
 
     def tare(self) -> ToolState:
-        """Zero the wrapped robot's F/T sensor if it has one (allowed while faulted: it does not move)."""
+        """Zero the wrapped robot's F/T sensor if it has one; only while no fault is latched and the force reads
+        at most ``max_tare_force`` (else RobotFault, and nothing is zeroed). A non-finite reading latches a fault."""
+        self._refuse_if_faulted()
+        state = self._last = self.robot.read_state()
+        reason = self._non_finite(state)
+        if reason is not None:
+            raise self._trip(reason)
+        force = float(np.linalg.norm(state.force))
+        if not force <= self.max_tare_force:
+            raise RobotFault(
+                f"tare refused: the force reads {force:.3g} N, above max_tare_force = {self.max_tare_force} N; "
+                "zeroing under load would hide the load (unload the tool, or raise max_tare_force)"
+            )
         tare = getattr(self.robot, "tare", None)
         if tare is not None:
             tare()
