@@ -4,7 +4,8 @@
 Exit conditions, tested after every control period in this order:
 
 * ``"fault"``: the robot raised :class:`~peg_envs.robots.base.RobotFault` (a simulation gone unstable, a
-  real robot's protective stop);
+  real robot's protective stop), or reported a non-finite number (NaN, infinity) anywhere in its state, which
+  is a broken sensor or driver: the robot is then stopped and the detail starts with :data:`NON_FINITE`;
 * ``"safety"``: the external force exceeds ``safety_force`` or the torque ``safety_torque`` (far above any
   f_lim), or the tool leaves the workspace;
 * ``"force"``: the wrench projected on the commanded motion exceeds f_lim, ``|<v_d, F_ext>| / |v_d| > f_lim``
@@ -32,6 +33,15 @@ from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_angle, quat_conj, quat_mul
 
 EXIT_REASONS = ("force", "travel", "timeout", "safety", "fault", "no_motion", "held")
+#: how the detail of a ``"fault"`` exit on a NaN or infinite reading from the robot begins
+NON_FINITE = "non-finite reading from the robot"
+_STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
+
+
+def non_finite_fields(state: ToolState) -> list[str]:
+    """Names of the fields of ``state`` holding NaN or infinity (a broken sensor or driver); empty if none."""
+    bad = [name for name in _STATE_FIELDS if not np.all(np.isfinite(getattr(state, name)))]
+    return [*bad, "time"] if not math.isfinite(state.time) else bad
 
 
 @dataclass(frozen=True)
@@ -61,7 +71,7 @@ class Workspace:
             return f"tool left the workspace at {np.round(state.position * 1e3, 1)} mm"
         _, qx, qy, _ = state.quaternion.tolist()
         # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
-        if 1.0 - 2.0 * (qx * qx + qy * qy) < self._min_cos_tilt:
+        if not 1.0 - 2.0 * (qx * qx + qy * qy) >= self._min_cos_tilt:  # "not >=": a NaN tilt is a violation too
             return "tool tilted beyond the workspace limit"
         return None
 
@@ -115,6 +125,8 @@ class PrimitiveController:
         start = robot.read_state()
         if speed == 0.0:
             return PrimitiveResult("no_motion", 0.0, 0.0, 0, start)
+        if non_finite_fields(start):  # nothing sensible can be measured from a NaN start: do not move
+            return PrimitiveResult("fault", 0.0, 0.0, 0, robot.stop(), f"{NON_FINITE}: {non_finite_fields(start)}")
         ux, uy, uz = (motion / speed).tolist()
         # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
         limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim
@@ -133,7 +145,7 @@ class PrimitiveController:
                 steps += 1
                 detail = self.safety_violation(state)
                 if detail:
-                    reason = "safety"
+                    reason = "fault" if detail.startswith(NON_FINITE) else "safety"
                     break
                 fx, fy, fz = state.force.tolist()
                 tx, ty, tz = state.torque.tolist()
@@ -182,7 +194,7 @@ class PrimitiveController:
                 steps += 1
                 detail = self.safety_violation(state)
                 if detail:
-                    reason = "safety"
+                    reason = "fault" if detail.startswith(NON_FINITE) else "safety"
                     state = robot.stop()
                     break
         except RobotFault as err:
@@ -194,8 +206,16 @@ class PrimitiveController:
         """Why ``state`` breaks the safety limits (wrench, workspace), or ``""`` if it does not."""
         fx, fy, fz = state.force.tolist()
         tx, ty, tz = state.torque.tolist()
-        if fx * fx + fy * fy + fz * fz > self.safety_force**2 or tx * tx + ty * ty + tz * tz > self.safety_torque**2:
+        f2, t2 = fx * fx + fy * fy + fz * fz, tx * tx + ty * ty + tz * tz
+        # "not <=" rather than ">": a NaN compares false both ways and must not read as a wrench within limits
+        if not (f2 <= self.safety_force**2 and t2 <= self.safety_torque**2):
+            if not math.isfinite(f2 + t2):
+                return f"{NON_FINITE}: wrench {state.wrench.tolist()}"
             return f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
+        # one isfinite on a sum covers the rest of the state: NaN and infinities survive addition
+        if not math.isfinite(state.time + sum(state.position.tolist()) + sum(state.quaternion.tolist())
+                             + sum(state.linear_velocity.tolist()) + sum(state.angular_velocity.tolist())):
+            return f"{NON_FINITE}: {non_finite_fields(state)}"
         if self.workspace is not None:
             return self.workspace.violation(state) or ""
         return ""

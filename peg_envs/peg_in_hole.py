@@ -18,7 +18,7 @@ from peg_envs.primitives import (
     make_primitive,
     validate_action,
 )
-from peg_envs.task import HolePose, PegTask, StepOutcome
+from peg_envs.task import HolePose, PegTask, StepOutcome, check_number, check_vector
 
 ROUND_HOLE_SIZE = 25.36e-3  # m, the paper's round hole
 ROUND_CLEARANCE = 0.1e-3  # m: below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
@@ -145,6 +145,14 @@ class PegInHoleEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if max_primitives < 1:
             raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
+        # A NaN or negative physical constant must fail here, naming itself, not as a strange episode later.
+        check_vector("hole_position", hole_position, 3)
+        check_number("hole_yaw", hole_yaw)
+        for name, value in (("hole_depth", hole_depth), ("peg_length", peg_length), ("v_max", v_max), ("w_max", w_max),
+                            ("translation_limit", translation_limit), ("rotation_limit", rotation_limit),
+                            ("primitive_timeout", primitive_timeout), ("rotation_lever_arm", rotation_lever_arm),
+                            ("safety_force", safety_force), ("safety_torque", safety_torque)):
+            check_number(name, value, low=0.0, low_open=True)
         self.peg_shape = _resolve_shape(shape, hole_size, clearance)
         self.max_primitives = max_primitives
         self._max_steps = max_primitives  # steps before truncation; an env with finer steps sets its own

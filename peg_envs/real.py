@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from peg_envs.controller import PrimitiveController, PrimitiveResult
+from peg_envs.controller import NON_FINITE, PrimitiveController, PrimitiveResult, non_finite_fields
 from peg_envs.primitives import (
     ACTION_PARAMETER_SIZES,
     PrimitiveConfig,
@@ -24,8 +24,8 @@ from peg_envs.primitives import (
     make_primitive,
     validate_action,
 )
-from peg_envs.robots.base import Robot, ToolState
-from peg_envs.task import EpisodeStart, HolePose, PegTask, StepOutcome
+from peg_envs.robots.base import Robot, RobotFault, ToolState
+from peg_envs.task import EpisodeStart, HolePose, PegTask, StepOutcome, check_number, check_vector
 
 #: what :meth:`PegRealEnv.reset` drew from its seed (the name ``reset_hook`` callbacks know it by)
 ResetSample = EpisodeStart
@@ -102,6 +102,11 @@ class PegRealEnv(gym.Env):
     ) -> None:
         if max_primitives < 1:
             raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
+        # Checked before connecting: a NaN hole pose or a negative force limit must fail here, naming itself.
+        check_vector("hole_position", hole_position, 3)
+        check_number("hole_yaw", hole_yaw)
+        for name, value in (("timeout", timeout), ("safety_force", safety_force), ("safety_torque", safety_torque)):
+            check_number(name, value, low=0.0, low_open=True)
         self._owns_robot = not isinstance(robot, Robot)
         if isinstance(robot, Robot):
             self.robot: Any = robot
@@ -147,6 +152,10 @@ class PegRealEnv(gym.Env):
         if tare is not None:
             tare()
         state = self.robot.read_state()
+        bad = non_finite_fields(state)
+        if bad:  # an observation would turn the NaN into 0 and hide the broken sensor
+            self.robot.stop()
+            raise RobotFault(f"{NON_FINITE} at reset ({', '.join(bad)}): check the sensor and the driver")
         self._n_primitives = 0
         self._needs_reset = False
         info = self._info(StepOutcome(), None, "none", state)

@@ -44,6 +44,46 @@ OBS_DIM = 18
 _OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
 
 
+def check_number(name: str, value: Any, low: float = -math.inf, high: float = math.inf, low_open: bool = False) -> float:
+    """``value`` as a float if it is a finite number in ``[low, high]`` (``(low, high]`` with ``low_open``), else
+    a ValueError naming ``name``: a NaN or a negative physical constant must fail where it is given, not later.
+
+    :param name: the argument's name, for the error message
+    :param value: the value to check
+    :param low: smallest allowed value
+    :param high: largest allowed value
+    :param low_open: exclude ``low`` itself
+    """
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(number) or number > high or number < low or (low_open and number == low):
+        bound = f"{'above' if low_open else 'at least'} {low:g}" if low > -math.inf else "finite"
+        if high < math.inf:
+            bound += f" and at most {high:g}"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return number
+
+
+def check_vector(name: str, value: Any, size: int, low: float = -math.inf) -> np.ndarray:
+    """``value`` as a float array of ``size`` finite numbers, each at least ``low``, else a ValueError naming ``name``.
+
+    :param name: the argument's name, for the error message
+    :param value: the value to check
+    :param size: the number of entries it must have
+    :param low: smallest allowed entry
+    """
+    try:
+        vector = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+    if vector.shape != (size,) or not np.all(np.isfinite(vector)) or np.any(vector < low):
+        kind = "finite numbers" if low == -math.inf else f"finite numbers of at least {low:g}"
+        raise ValueError(f"{name} must be {size} {kind}, got {value!r}")
+    return vector
+
+
 @dataclass(frozen=True)
 class HolePose:
     """Top-surface centre ``position`` (m, shape (3,)) and ``yaw`` (rad) of a level hole."""
@@ -142,6 +182,15 @@ class PegTask:
     workspace_depth: float = 0.04
     max_tilt: float = math.radians(20.0)
     success_reward_to_go: bool = True
+
+    def __post_init__(self) -> None:
+        check_vector("hole_noise_std", self.hole_noise_std, 3, low=0.0)
+        for name in ("start_height", "goal_depth", "reward_unit", "workspace_half_width", "workspace_height",
+                     "workspace_depth"):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        for name in ("start_xy_range", "start_yaw_range", "success_tolerance", "success_radius"):
+            check_number(name, getattr(self, name), low=0.0)
+        check_number("max_tilt", self.max_tilt, low=0.0, high=math.pi, low_open=True)
 
     # --- spaces and observation ------------------------------------------------------------------------------
     @staticmethod
