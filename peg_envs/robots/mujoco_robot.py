@@ -24,6 +24,9 @@ from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_to_euler_zyx, yaw_quat
 
 _G = 9.81
+# joint speed (m/s, rad/s) beyond which the simulation counts as diverging; PegSquare-v0 and the other tasks
+# peak at 0.02 m/s and 0.25 rad/s under random and scripted actions
+_UNSTABLE_SPEED = 10.0
 
 
 def _scene_xml(shape: PegShape, *, timestep: float, hole_depth: float, peg_length: float, peg_mass: float,
@@ -280,5 +283,8 @@ class MujocoRobot(Robot):
             self.fault = "simulation unstable: non-finite or huge state (MuJoCo reset it)"
         elif d.ncon and d.contact.dist[: d.ncon].min() < -self.max_penetration:
             self.fault = f"simulation unstable: contact penetration beyond {self.max_penetration * 1e3:.1f} mm"
+        elif not max(map(abs, d.qvel.tolist())) <= _UNSTABLE_SPEED:
+            # diverging before MuJoCo's own reset: without this the blow-up read as a safety stop, not a fault
+            self.fault = f"simulation unstable: a joint speed beyond {_UNSTABLE_SPEED:g} m/s or rad/s"
         if self.fault is not None:
             raise RobotFault(self.fault)
