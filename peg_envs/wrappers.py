@@ -83,15 +83,22 @@ class DiscretePrimitiveSpec:
         sign = "+" if self.sign > 0 else "-"
         return f"{self.kind.name.lower()} {sign}{self.axis} at {self.speed:g} {unit}, f_lim {self.f_lim:g} N"
 
-    def primitive(self, config: PrimitiveConfig) -> Primitive:
-        """The :class:`Primitive` of this spec under the env's constants (travel limits, speeds, time-out)."""
+    def primitive(self, config: PrimitiveConfig, scale_timeout: bool = False) -> Primitive:
+        """The :class:`Primitive` of this spec under the env's constants (travel limits, speeds, time-out).
+
+        :param config: the env's primitive constants
+        :param scale_timeout: divide the time-out by the speed, so that a slow primitive moves as far as a fast
+            one; ``False`` (default): the env's time-out, as the same primitive has in the hybrid env
+        """
         params = np.zeros(sum(ACTION_PARAMETER_SIZES), dtype=np.float32)
         if self.kind is not PrimitiveType.INSERTION:
             params[parameter_slice(self.kind).start + _AXES.index(self.axis)] = self.sign * self.speed
-        # make_primitive sets twist, travel limit and lever arm as the hybrid env does; f_lim and time-out
-        # are replaced because the hybrid Box cannot hold f_lim = inf and slow primitives need longer
-        return dataclasses.replace(make_primitive(int(self.kind), params, config), f_lim=float(self.f_lim),
-                                   timeout=config.timeout / self.speed)
+        # make_primitive sets twist, travel limit, time-out and lever arm as the hybrid env does; f_lim is
+        # replaced because the hybrid Box cannot hold f_lim = inf
+        primitive = dataclasses.replace(make_primitive(int(self.kind), params, config), f_lim=float(self.f_lim))
+        if scale_timeout:
+            primitive = dataclasses.replace(primitive, timeout=config.timeout / self.speed)
+        return primitive
 
 
 def discrete_primitive_specs(translation_axes: str = "xy", rotation_axes: str = "z",
@@ -137,26 +144,32 @@ class DiscretePrimitives(gym.ActionWrapper):
     =======  ===========  ==============  ===============  ===============
 
     Index = ((direction * n_speeds) + speed) * n_force_limits + force limit, directions in the order
-    +x, -x, +y, -y, +z rotation, -z rotation. Travel limits are the env's (25 mm, 4 degrees); a primitive's
-    time-out is the env's divided by its speed. An action that is not an integer in range raises
-    ``ValueError``.
+    +x, -x, +y, -y, +z rotation, -z rotation. Travel limits (25 mm, 4 degrees) and time-out (10 s) are the
+    env's, as the same primitive has them in the hybrid env: a free 0.4 v_max translation times out after
+    20 mm, a full-speed one stops at 25 mm, so positions are reachable on a 5 mm lattice (rotations, 4 degrees
+    either way). An action that is not an integer in range raises ``ValueError``.
+
+    The contact preload a stop keeps is a robot option (``MujocoRobot(stop_keeps_preload=True)``), which
+    :func:`make_discrete_env` (the registered ids) turns on; see docs/peg_envs.md, "Baselines".
 
     :param env: a :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, possibly wrapped
     :param translation_axes: axes translated along, both signs each
     :param rotation_axes: axes rotated about, both signs each
     :param speeds: speeds of translations and rotations, fractions of ``v_max`` / ``w_max``
     :param force_limits: force limits (N); ``math.inf`` for none
+    :param scale_timeout: divide each primitive's time-out by its speed, so that every free translation moves
+        the full 25 mm (the earlier reading, which leaves only a 25 mm lattice); default ``False``
     """
 
     def __init__(self, env: gym.Env, *, translation_axes: str = "xy", rotation_axes: str = "z",
                  speeds: Sequence[float] = (0.4, 1.0),
-                 force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf)) -> None:
+                 force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf), scale_timeout: bool = False) -> None:
         super().__init__(env)
         config = getattr(env.unwrapped, "primitive_config", None)
         if not isinstance(config, PrimitiveConfig):
             raise TypeError(f"DiscretePrimitives wraps a PegInHoleEnv, got {type(env.unwrapped).__name__}")
         self.specs = discrete_primitive_specs(translation_axes, rotation_axes, speeds, force_limits)
-        self.primitives = tuple(spec.primitive(config) for spec in self.specs)
+        self.primitives = tuple(spec.primitive(config, scale_timeout) for spec in self.specs)
         self.action_space = spaces.Discrete(len(self.specs))
 
     def action(self, action: SupportsInt) -> Primitive:
@@ -171,11 +184,22 @@ class DiscretePrimitives(gym.ActionWrapper):
 
 def make_discrete_env(shape: str = "square", *, translation_axes: str = "xy", rotation_axes: str = "z",
                       speeds: Sequence[float] = (0.4, 1.0), force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf),
-                      **env_kwargs: Any) -> DiscretePrimitives:
+                      scale_timeout: bool = False, keep_preload: bool = True,
+                      robot_kwargs: dict[str, Any] | None = None, **env_kwargs: Any) -> DiscretePrimitives:
     """Entry point of the ``Peg<Shape>Discrete-v0`` ids: a :class:`PegInHoleEnv` (``env_kwargs``, e.g.
-    ``max_primitives``) wrapped in :class:`DiscretePrimitives` (the other keywords)."""
-    return DiscretePrimitives(PegInHoleEnv(shape, **env_kwargs), translation_axes=translation_axes,
-                              rotation_axes=rotation_axes, speeds=speeds, force_limits=force_limits)
+    ``max_primitives``) wrapped in :class:`DiscretePrimitives` (the other keywords).
+
+    :param keep_preload: a stop keeps the contact preload (``MujocoRobot(stop_keeps_preload=True)``): the
+        impedance set-point stays where the commanded motion ended, as on a real impedance-controlled arm.
+        Without it a stop releases the contact, and an axis-aligned primitive after a contact slides over the
+        hole without dropping in: no sequence of the table then aligns the peg (docs/peg_envs.md). The hybrid
+        envs keep the default ``False``: this is an asymmetry in the baseline's favour.
+    :param robot_kwargs: further keywords of the robot; ``keep_preload`` is merged in
+    """
+    robot_kwargs = {"stop_keeps_preload": keep_preload, **(robot_kwargs or {})}
+    return DiscretePrimitives(PegInHoleEnv(shape, robot_kwargs=robot_kwargs, **env_kwargs),
+                              translation_axes=translation_axes, rotation_axes=rotation_axes, speeds=speeds,
+                              force_limits=force_limits, scale_timeout=scale_timeout)
 
 
 make_discrete_env.metadata = PegInHoleEnv.metadata  # type: ignore[attr-defined]  # gym.make reads render modes here

@@ -63,7 +63,7 @@ def test_exactly_52_distinct_primitives_with_the_listed_parameters():
             expected_twist["xyz".index(spec.axis)] = spec.sign * spec.speed * V_MAX
             assert p.travel_limit == pytest.approx(0.025)
         np.testing.assert_allclose(p.twist, expected_twist, atol=1e-12)
-        assert p.timeout == pytest.approx(10.0 / spec.speed)
+        assert p.timeout == pytest.approx(10.0)  # the env's, as the same primitive has in the hybrid env
     # the documented index order: per direction (+x, -x, +y, -y, +z rot, -z rot), per speed, per force limit
     assert index_of(wrapper, PrimitiveType.TRANSLATION, "x", 1, 0.4, 1.0) == 0
     assert index_of(wrapper, PrimitiveType.TRANSLATION, "x", -1, 0.4, 1.0) == 8
@@ -116,9 +116,22 @@ def test_sb3_check_env_accepts_both_baselines():
         env.close()
 
 
-def test_slow_primitives_travel_their_full_limit():
+def test_slow_translations_time_out_as_in_the_hybrid_env():
     env = gym.make("PegSquareDiscrete-v0", **ALIGNED)
     wrapper = discrete(env)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(index_of(wrapper, PrimitiveType.TRANSLATION, "x", 1, 0.4, math.inf))
+    # 2 mm/s for the env's 10 s: 20 mm, which with the 25 mm of a fast one makes a 5 mm lattice
+    assert info["exit_reason"] == "timeout" and info["travel"] == pytest.approx(0.020, rel=0.01)
+    _, _, _, _, info = env.step(index_of(wrapper, PrimitiveType.ROTATION, "z", -1, 0.4, math.inf))
+    assert info["exit_reason"] == "travel" and info["travel"] == pytest.approx(math.radians(4.0), rel=0.01)
+    env.close()
+
+
+def test_scaled_timeouts_travel_the_full_limit():
+    env = gym.make("PegSquareDiscrete-v0", scale_timeout=True, **ALIGNED)
+    wrapper = discrete(env)
+    assert all(p.timeout == pytest.approx(10.0 / s.speed) for s, p in zip(wrapper.specs, wrapper.primitives))
     env.reset(seed=0)
     _, _, _, _, info = env.step(index_of(wrapper, PrimitiveType.TRANSLATION, "x", 1, 0.4, math.inf))
     # 25 mm at 2 mm/s is 12.5 s, beyond the env's 10 s time-out: the scaled time-out lets it finish

@@ -115,6 +115,10 @@ class MujocoRobot(Robot):
     :param max_penetration: contact penetration beyond which the simulation counts as unstable (m)
     :param stop_periods: control periods :meth:`stop` lets the tool settle (at critical damping, 4 periods of
         30 ms leave well under 1 % of the motion at the stop)
+    :param stop_keeps_preload: opt-in. ``False`` (default, the hybrid envs): :meth:`stop` re-anchors the
+        impedance set-point at the measured pose, releasing any contact preload. ``True``: the set-point stays
+        where the commanded motion ended, as a real impedance controller stopped in contact does, so a stop
+        against a surface keeps pressing on it (at 2000 N/m, 1 N per 0.5 mm the set-point lies inside it)
     :param seed: seed of the sensor noise
     """
 
@@ -141,6 +145,7 @@ class MujocoRobot(Robot):
         filter_cutoff: float | None = None,
         max_penetration: float = 0.002,
         stop_periods: int = 4,
+        stop_keeps_preload: bool = False,
         seed: int | None = None,
     ) -> None:
         n_sub = round(control_period / timestep)
@@ -155,6 +160,7 @@ class MujocoRobot(Robot):
         self.filter_cutoff = filter_cutoff
         self.max_penetration = max_penetration
         self.stop_periods = stop_periods
+        self.stop_keeps_preload = stop_keeps_preload
         self._n_sub = n_sub
         total_mass = driver_mass + peg_mass
         damping = 2.0 * damping_ratio * math.sqrt(stiffness * total_mass)
@@ -205,11 +211,13 @@ class MujocoRobot(Robot):
         return self._state()
 
     def stop(self) -> ToolState:
-        """Zero the twist, re-anchor the set-point at the measured pose (so no contact preload remains) and let
-        the tool settle for ``stop_periods`` control periods."""
+        """Zero the twist, re-anchor the set-point at the measured pose (so no contact preload remains; with
+        ``stop_keeps_preload`` it stays where the commanded motion ended) and let the tool settle for
+        ``stop_periods`` control periods."""
         d = self.data
         d.ctrl[:] = 0.0
-        d.act[:] = d.qpos[:6]
+        if not self.stop_keeps_preload:
+            d.act[:] = d.qpos[:6]
         if self.fault is None:  # a faulted simulation is left as it is: stop must always be safe to call
             t0 = d.time
             mujoco.mj_step(self.model, d, self._n_sub * self.stop_periods)
