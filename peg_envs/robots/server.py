@@ -442,8 +442,10 @@ class RobotServer:
             self.auth_failures += 1
             connection.auth_failures += 1
             request_id = message.get("id") if type(message.get("id")) is int else None
-            logger.warning("%s: missing or wrong token (%d on this connection)", connection.peer, connection.auth_failures)
+            logger.info("%s: missing or wrong token (%d on this connection)", connection.peer, connection.auth_failures)
             if connection.auth_failures >= self.max_auth_failures:
+                logger.warning("%s: %d wrong tokens: closing, host locked out for %g s", connection.peer,
+                               connection.auth_failures, self.auth_lockout)
                 self._lock_out(connection.host)
                 self._close(connection, "too many wrong tokens", ("unauthorized", "missing or wrong token; closing"))
             else:
@@ -747,6 +749,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=60.0,
         help="seconds without a request after which the client is dropped and the robot stopped",
     )
+    timing.add_argument(
+        "--send-timeout",
+        type=_positive_float,
+        default=2.0,
+        help="seconds a reply may wait for the client to read it before the client is dropped and the robot stopped",
+    )
     parser.add_argument(
         "--max-message-bytes",
         type=_int_at_least(PRE_AUTH_MAX_BYTES),
@@ -856,6 +864,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         max_angular_speed=args.max_angular_speed,
         login_timeout=args.login_timeout,
         idle_timeout=args.idle_timeout,
+        send_timeout=args.send_timeout,
         max_auth_failures=args.max_auth_failures,
         auth_lockout=args.auth_lockout,
         allow_remote_without_token=args.insecure_no_token,
