@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any, SupportsInt
+from typing import Any, SupportsFloat, SupportsInt
 
 import gymnasium as gym
 import numpy as np
@@ -203,6 +203,28 @@ def make_discrete_env(shape: str = "square", *, translation_axes: str = "xy", ro
 
 
 make_discrete_env.metadata = PegInHoleEnv.metadata  # type: ignore[attr-defined]  # gym.make reads render modes here
+
+
+class ScaleReward(gym.RewardWrapper):
+    """Multiply every reward by a constant: the optimal policy is unchanged, the value targets shrink.
+
+    The peg reward ``10 ** (3 - d)`` reaches 1000 per primitive, and with the reward to go about 2e4 on a
+    successful primitive (3e5 on a successful velocity step); SB3's DQN fits Q with a Huber loss, whose
+    gradient is capped at 1 per sample, and SAC's entropy term is of order 1, so both learn at a scale near
+    1. ``hyperparams/dqn.yml`` and ``sac.yml`` apply it as an RL Zoo ``env_wrapper``.
+
+    :param env: any env
+    :param scale: the factor (dimensionless); 1e-3 maps the goal reward 1000 to 1
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 1e-3) -> None:
+        if not math.isfinite(scale) or scale <= 0.0:
+            raise ValueError(f"scale must be positive and finite, got {scale}")
+        super().__init__(env)
+        self.scale = scale
+
+    def reward(self, reward: SupportsFloat) -> float:
+        return float(reward) * self.scale
 
 
 class PegVelocityEnv(PegInHoleEnv):

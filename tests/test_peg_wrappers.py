@@ -287,3 +287,19 @@ def test_rl_zoo_trains_with_our_hyperparams(algo, env_id, tmp_path):
     assert f"hyperparams/{algo}.yml" in out.stdout  # ours, not the zoo's (which has no entry for these ids)
     assert "('gamma', 0.95)" in out.stdout and "('buffer_size', 10000)" in out.stdout
     assert (tmp_path / algo / f"{env_id}_1" / f"{env_id}.zip").is_file()
+
+
+def test_scale_reward_multiplies_the_reward_only():
+    from peg_envs.wrappers import ScaleReward
+
+    plain, scaled = gym.make("PegSquareDiscrete-v0", **ALIGNED), ScaleReward(gym.make("PegSquareDiscrete-v0", **ALIGNED))
+    plain.reset(seed=0)
+    scaled.reset(seed=0)
+    for _ in range(2):
+        obs_p, r_p, term_p, _, info_p = plain.step(50)
+        obs_s, r_s, term_s, _, info_s = scaled.step(50)
+        np.testing.assert_array_equal(obs_p, obs_s)
+        assert r_s == pytest.approx(1e-3 * r_p) and term_p == term_s and info_p["is_success"] == info_s["is_success"]
+    assert info_s["is_success"]
+    with pytest.raises(ValueError):
+        ScaleReward(plain, scale=0.0)
