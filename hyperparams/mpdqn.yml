@@ -13,6 +13,11 @@ PegSquare-v0: &peg
   buffer_size: 10000
   batch_size: 128
   gamma: 0.95
+  # Transfer (the paper's second strategy, sb3_hybrid.fine_tune): with -i <a model trained on another peg>.zip, the
+  # first fine_tune_actor_steps primitives of n_timesteps retrain a fresh actor against the loaded Q-networks, frozen,
+  # and the rest trains both, e.g. -i logs/mpdqn/PegSquare-v0_1/PegSquare-v0.zip -n 20000 -params
+  # fine_tune_actor_steps:5000. 0: -i is plain continued training. Without -i a value > 0 is an error.
+  fine_tune_actor_steps: 0
   env_kwargs:
     max_primitives: 20
   # info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success (a string: Monitor needs a tuple)

@@ -21,6 +21,7 @@ The first strategy needs no code: ``TSMPDQN.load(path, env=new_env)`` and ``eval
   schedule is rebuilt from the model's ``exploration_*`` attributes, so setting them before the call changes it;
 - **actor reset**: new weights for the actor and its target (the target starts equal to the actor) and a new
   optimiser; with ``reset_actor=False`` the actor, its target and its optimiser state are kept;
+- **seeding**: a model with a ``seed`` seeds the new env with it, as the constructor does;
 - **phase boundary**: the gradient steps after env steps 1..``actor_steps`` train the actor alone; those after
   later steps train both (with ``train_freq`` in episodes, the switch falls inside a rollout).
 """
@@ -236,6 +237,8 @@ def fine_tune(
                 f"{vec_env.num_envs}"
             )
         model.n_envs = vec_env.num_envs  # set_env insists on the old count; the fresh buffer is sized to the new
+    if model.seed is not None:
+        vec_env.seed(model.seed)  # as the constructor seeds its env: a seeded model fine-tunes reproducibly
     model.set_env(vec_env)
 
     if keep_replay_buffer:
