@@ -25,13 +25,6 @@ PegSquareDiscrete-v0: &peg-discrete
   exploration_final_eps: 0.05
   env_kwargs:
     max_primitives: 20
-  # Rewards scaled by 1e-3 (peg_envs.wrappers.ScaleReward; Monitor, which wraps first, logs them unscaled):
-  # the peg reward reaches 1e3 per primitive and about 2e4 with the reward to go (3e5 on a velocity step),
-  # and SB3's DQN fits Q with a Huber loss whose gradient is capped at 1 per sample, so Q values of 1e4
-  # take tens of thousands of updates to reach. A constant factor leaves the optimal policy unchanged.
-  env_wrapper:
-    - peg_envs.wrappers.ScaleReward:
-        scale: 0.001
   # logs info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success
   # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
   monitor_kwargs: "dict(info_keywords=('is_success',))"

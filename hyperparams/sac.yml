@@ -21,14 +21,6 @@ PegSquareVelocity-v0: &peg-velocity
   ent_coef: auto
   env_kwargs:
     max_primitives: 20
-  # Rewards scaled by 1e-3 (peg_envs.wrappers.ScaleReward; Monitor, which wraps first, logs them unscaled):
-  # the peg reward reaches 1e3 per primitive and about 2e4 with the reward to go (3e5 on a velocity step),
-  # and SAC's entropy bonus is of order 1 with an entropy coefficient that adapts slowly (lr 3e-4 on its
-  # log), so at the raw scale the policy collapses long before alpha catches up. A constant factor leaves
-  # the optimal policy unchanged.
-  env_wrapper:
-    - peg_envs.wrappers.ScaleReward:
-        scale: 0.001
   # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
 

@@ -210,8 +210,9 @@ class ScaleReward(gym.RewardWrapper):
 
     The peg reward ``10 ** (3 - d)`` reaches 1000 per primitive, and with the reward to go about 2e4 on a
     successful primitive (3e5 on a successful velocity step); SB3's DQN fits Q with a Huber loss, whose
-    gradient is capped at 1 per sample, and SAC's entropy term is of order 1, so both learn at a scale near
-    1. ``hyperparams/dqn.yml`` and ``sac.yml`` apply it as an RL Zoo ``env_wrapper``.
+    gradient is capped at 1 per sample, and SAC's entropy term is of order 1. Usable as an RL Zoo
+    ``env_wrapper``; the shipped yml files do not use it (a DQN pilot with it learned no faster, see
+    docs/peg_envs.md).
 
     :param env: any env
     :param scale: the factor (dimensionless); 1e-3 maps the goal reward 1000 to 1
