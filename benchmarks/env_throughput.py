@@ -1,9 +1,10 @@
 """Primitives per second of PegSquare-v0 under random actions, against bare MuJoCo physics.
 
-The env runs ``--primitives`` random primitives (resetting when an episode ends). For each primitive the
-physics state and the commanded twist are recorded; the bare loop then restores each state and runs the
-same number of ``mj_step`` calls on the same model, so both loops integrate the same contacts. Prints
-primitives/s, physics steps/s of both loops and the ratio env time / bare physics time.
+The env runs ``--primitives`` random primitives (resetting when an episode ends). After each primitive, a
+second ``MjData`` is set to the physics state before it and runs the same number of ``mj_step`` calls on the
+same model with the primitive's twist: both loops integrate the same contacts, interleaved
+primitive by primitive so that the machine's noise falls on both alike. Prints primitives/s, physics
+steps/s of both loops and the ratio env time / bare physics time (target <= 1.3).
 
     python benchmarks/env_throughput.py [--primitives 400] [--seed 0]
 """
@@ -31,39 +32,37 @@ def main() -> None:
     robot = env.unwrapped.robot
     model, data = robot.model, robot.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    before = np.empty(mujoco.mj_stateSize(model, spec))
+    bare = mujoco.MjData(model)  # the bare loop's own data: the env's is never touched
     env.action_space.seed(args.seed)
-    chunks: list[tuple[np.ndarray, np.ndarray, int]] = []
-    env_time, steps = 0.0, 0
+    env_time, bare_time, steps = 0.0, 0.0, 0
     env.reset(seed=args.seed)
     for _ in range(args.primitives):
         action = env.action_space.sample()
-        state = np.empty(mujoco.mj_stateSize(model, spec))
-        mujoco.mj_getState(model, data, state, spec)
+        mujoco.mj_getState(model, data, before, spec)
         t0_sim = data.time
         t0 = time.perf_counter()
         _, _, terminated, truncated, _ = env.step(action)
         env_time += time.perf_counter() - t0
         n = round((data.time - t0_sim) / model.opt.timestep)
-        twist = make_primitive(*validate_action(action)).twist
-        chunks.append((state, np.concatenate([twist, twist]), n))
         steps += n
+        # The same number of physics steps from the same state, right after: both loops see the same machine noise.
+        twist = make_primitive(*validate_action(action)).twist
+        mujoco.mj_setState(model, bare, before, spec)
+        bare.ctrl[:] = np.concatenate([twist, twist])  # world twist as joint rates: exact for translations, close for rotation
+        t0 = time.perf_counter()
+        mujoco.mj_step(model, bare, n)
+        bare_time += time.perf_counter() - t0
         if terminated or truncated:
             t0 = time.perf_counter()
             env.reset()
             env_time += time.perf_counter() - t0
 
-    bare_time = 0.0
-    for state, ctrl, n in chunks:
-        mujoco.mj_setState(model, data, state, spec)
-        data.ctrl[:] = ctrl  # world twist as joint rates: exact for translations, close for small rotations
-        t0 = time.perf_counter()
-        mujoco.mj_step(model, data, n)
-        bare_time += time.perf_counter() - t0
-
     print(f"env:  {args.primitives} primitives, {steps} physics steps in {env_time:.3f} s: "
           f"{args.primitives / env_time:.1f} primitives/s, {steps / env_time:.0f} steps/s")
     print(f"bare: {steps} mj_step in {bare_time:.3f} s: {steps / bare_time:.0f} steps/s")
-    print(f"ratio env time / bare physics time: {env_time / bare_time:.2f}")
+    ratio = env_time / bare_time
+    print(f"ratio env time / bare physics time: {ratio:.2f} (target <= 1.30: {'met' if ratio <= 1.3 else 'MISSED'})")
 
 
 if __name__ == "__main__":

@@ -64,6 +64,12 @@ class Workspace:
         object.__setattr__(self, "_bounds", tuple(float(v) for v in (*self.low, *self.high)))
         object.__setattr__(self, "_min_cos_tilt", math.cos(self.max_tilt))
 
+    def contains(self, x: float, y: float, z: float, qx: float, qy: float) -> bool:
+        """Whether a tool point (m) and the x, y components of its quaternion are inside; NaN is outside."""
+        x0, y0, z0, x1, y1, z1 = self._bounds
+        # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
+        return x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1 and 1.0 - 2.0 * (qx * qx + qy * qy) >= self._min_cos_tilt
+
     def violation(self, state: ToolState) -> str | None:
         x, y, z = state.position.tolist()
         x0, y0, z0, x1, y1, z1 = self._bounds
@@ -134,7 +140,9 @@ class PrimitiveController:
         done_at = primitive.travel_limit * (1.0 - self.travel_tolerance)
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
         x0, y0, z0 = p0.tolist()
+        aw, ax, ay, az = q0_inv.tolist()
         timeout = primitive.timeout
+        max_force2, max_torque2, workspace = self.safety_force**2, self.safety_torque**2, self.workspace
         travel, steps, reason, detail = 0.0, 0, "timeout", ""
         state = start
         try:
@@ -143,22 +151,38 @@ class PrimitiveController:
                 cmd = twist if remaining >= approach else twist * max(remaining / approach, 0.0)
                 state = robot.command_twist(cmd)
                 steps += 1
-                detail = self.safety_violation(state)
-                if detail:
-                    reason = "fault" if detail.startswith(NON_FINITE) else "safety"
-                    break
+                # The safety checks of safety_violation, on plain floats read once: this runs every control period.
                 fx, fy, fz = state.force.tolist()
                 tx, ty, tz = state.torque.tolist()
+                px, py, pz = state.position.tolist()
+                qw, qx, qy, qz = state.quaternion.tolist()
+                vx, vy, vz = state.linear_velocity.tolist()
+                wx, wy, wz = state.angular_velocity.tolist()
+                # NaN and infinities survive the sum, and fail every comparison: both end up in the slow path.
+                finite = math.isfinite(state.time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
+                if not (
+                    fx * fx + fy * fy + fz * fz <= max_force2
+                    and tx * tx + ty * ty + tz * tz <= max_torque2
+                    and finite
+                    and (workspace is None or workspace.contains(px, py, pz, qx, qy))
+                ):
+                    detail = self.safety_violation(state)  # says what broke
+                    reason = "fault" if detail.startswith(NON_FINITE) else "safety"
+                    break
                 if rotation:
                     if abs(ux * tx + uy * ty + uz * tz) > limit:
                         reason = "force"
                         break
-                    travel = quat_angle(quat_mul(q0_inv, state.quaternion))
+                    # the angle of conj(q0) * q, in floats (the same as quat_angle(quat_mul(q0_inv, q)))
+                    rw = aw * qw - ax * qx - ay * qy - az * qz
+                    rx = aw * qx + ax * qw + ay * qz - az * qy
+                    ry = aw * qy - ax * qz + ay * qw + az * qx
+                    rz = aw * qz + ax * qy - ay * qx + az * qw
+                    travel = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
                 else:
                     if abs(ux * fx + uy * fy + uz * fz) > limit:
                         reason = "force"
                         break
-                    px, py, pz = state.position.tolist()
                     travel = math.sqrt((px - x0) ** 2 + (py - y0) ** 2 + (pz - z0) ** 2)
                 if travel >= done_at:
                     reason = "travel"

@@ -1,12 +1,16 @@
-"""Unit-quaternion helpers in MuJoCo's ``(w, x, y, z)`` order, in plain numpy.
+"""Unit-quaternion helpers in MuJoCo's ``(w, x, y, z)`` order.
 
-Kept free of mujoco so that the task logic (observations, rewards) also serves robots that are not simulated.
+Rotations go through MuJoCo's own C functions (``mju_rotVecQuat``, ``mju_quat2Mat``): about 1 us a call
+against 40 us for the same maths in numpy (``np.cross`` alone costs 15 us), and the observation rotates five
+vectors per primitive. They need only the ``mujoco`` package, not a model, so robots that are not simulated
+use them as well.
 """
 
 from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -33,10 +37,16 @@ def quat_conj(q: np.ndarray) -> np.ndarray:
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vector ``v`` by unit quaternion ``q``."""
-    w, x, y, z = q
-    u = np.array([x, y, z])
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    out = np.empty(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, dtype=np.float64), np.asarray(q, dtype=np.float64))
+    return out
+
+
+def quat_rotate_rows(q: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Rotate each row of ``vectors`` (n, 3) by unit quaternion ``q``: one rotation matrix, one matmul."""
+    matrix = np.empty(9)
+    mujoco.mju_quat2Mat(matrix, np.asarray(q, dtype=np.float64))
+    return np.asarray(vectors, dtype=np.float64) @ matrix.reshape(3, 3).T
 
 
 def rotvec_to_quat(r: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from peg_envs.controller import PrimitiveResult, Workspace
 from peg_envs.robots.base import ToolState
-from peg_envs.rotations import quat_mul, quat_rotate, quat_to_rotvec, yaw_quat
+from peg_envs.rotations import quat_mul, quat_rotate, quat_rotate_rows, quat_to_rotvec, yaw_quat
 
 OBS_DIM = 18
 _OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
@@ -202,14 +202,18 @@ class PegTask:
         """The agent's observation: the tool state in the nominal hole frame (see the module table)."""
         inv = yaw_quat(-nominal.yaw)
         q_rel = quat_mul(inv, state.quaternion)
+        rows = np.stack(
+            [state.position - nominal.position, state.linear_velocity, state.angular_velocity, state.force, state.torque]
+        )
+        position, linear_velocity, angular_velocity, force, torque = quat_rotate_rows(inv, rows)
         obs = np.concatenate(
             [
-                quat_rotate(inv, state.position - nominal.position) * 100.0,
+                position * 100.0,
                 np.degrees(quat_to_rotvec(q_rel)),
-                quat_rotate(inv, state.linear_velocity) * 100.0,
-                np.degrees(quat_rotate(inv, state.angular_velocity)),
-                quat_rotate(inv, state.force),
-                quat_rotate(inv, state.torque) * 100.0,
+                linear_velocity * 100.0,
+                np.degrees(angular_velocity),
+                force,
+                torque * 100.0,
             ]
         )
         return np.clip(np.nan_to_num(obs), -_OBS_BOUND, _OBS_BOUND).astype(np.float32)

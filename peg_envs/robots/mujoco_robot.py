@@ -178,6 +178,9 @@ class MujocoRobot(Robot):
         self._rng = np.random.default_rng(seed)
         self._alpha = 1.0 if filter_cutoff is None else 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * control_period)
         self._tare = np.zeros(6)
+        self._tare_floats = (0.0,) * 6
+        # without noise and filter the wrench is the tared reading, computed in floats (this runs every period)
+        self._raw_wrench = not (force_noise or torque_noise) and filter_cutoff is None
         self._filtered = np.zeros(6)
         self.fault: str | None = None
 
@@ -248,6 +251,7 @@ class MujocoRobot(Robot):
         An optional, duck-typed Robot method (``real.py`` and the safety wrapper look it up with ``getattr``).
         """
         self._tare = self.data.sensordata[13:19].copy()
+        self._tare_floats = tuple(self._tare.tolist())
         self._filtered = np.zeros(6)
         return self.read_state()
 
@@ -260,28 +264,36 @@ class MujocoRobot(Robot):
         roll_rate = (cy * wx + sy * wy) / cp
         return wz + sp * roll_rate, -sy * wx + cy * wy, roll_rate
 
-    def _state(self, buf: np.ndarray | None = None) -> ToolState:
+    def _state(self) -> ToolState:
         d = self.data
-        if buf is None:
-            buf = d.sensordata.copy()
+        buf = d.sensordata.copy()
         # MuJoCo's force/torque sensors give the wrench the driver exerts on the peg (site frame, torque about
         # the tip): after tare and at quasi-static motion, the external wrench on the peg is its negative
-        local = self._tare - buf[13:19]
-        if self.force_noise or self.torque_noise:
-            local += self._rng.normal(0.0, 1.0, 6) * self._noise_std
-        if self.filter_cutoff is not None:
-            self._filtered += self._alpha * (local - self._filtered)
-            local = self._filtered.copy()
+        if self._raw_wrench:
+            f0, f1, f2, t0, t1, t2 = self._tare_floats
+            s0, s1, s2, s3, s4, s5 = buf[13:19].tolist()
+            fx, fy, fz, tx, ty, tz = f0 - s0, f1 - s1, f2 - s2, t0 - s3, t1 - s4, t2 - s5
+        else:
+            local = self._tare - buf[13:19]
+            if self.force_noise or self.torque_noise:
+                local += self._rng.normal(0.0, 1.0, 6) * self._noise_std
+            if self.filter_cutoff is not None:
+                self._filtered += self._alpha * (local - self._filtered)
+                local = self._filtered.copy()
+            fx, fy, fz, tx, ty, tz = local.tolist()
         # rotate to the base frame in plain floats: numpy's matmul costs more than the arithmetic at 3 x 3
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._tip_xmat_flat.tolist()
-        fx, fy, fz, tx, ty, tz = local.tolist()
         world = np.array(
-            [
-                [r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz],
-                [r00 * tx + r01 * ty + r02 * tz, r10 * tx + r11 * ty + r12 * tz, r20 * tx + r21 * ty + r22 * tz],
-            ]
+            (
+                r00 * fx + r01 * fy + r02 * fz,
+                r10 * fx + r11 * fy + r12 * fz,
+                r20 * fx + r21 * fy + r22 * fz,
+                r00 * tx + r01 * ty + r02 * tz,
+                r10 * tx + r11 * ty + r12 * tz,
+                r20 * tx + r21 * ty + r22 * tz,
+            )
         )
-        return ToolState(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0], world[1], d.time)
+        return ToolState.from_arrays(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0:3], world[3:6], d.time)
 
     def _check_fault(self, t0: float) -> None:
         """Raise :class:`RobotFault` if the last steps left the simulation unstable; later commands raise too."""
@@ -289,7 +301,7 @@ class MujocoRobot(Robot):
         # on a non-finite or huge state MuJoCo resets the data itself, which rewinds the clock
         if d.time <= t0:
             self.fault = "simulation unstable: non-finite or huge state (MuJoCo reset it)"
-        elif d.ncon and d.contact.dist[: d.ncon].min() < -self.max_penetration:
+        elif d.ncon and min(d.contact.dist[: d.ncon].tolist()) < -self.max_penetration:  # builtin min: 1 us less
             self.fault = f"simulation unstable: contact penetration beyond {self.max_penetration * 1e3:.1f} mm"
         elif not max(map(abs, d.qvel.tolist())) <= _UNSTABLE_SPEED:
             # diverging before MuJoCo's own reset: without this the blow-up read as a safety stop, not a fault
