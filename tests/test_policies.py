@@ -4,7 +4,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import create_mlp
 
-from sb3_hybrid import PDQN, TSMPDQN
+from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
 from sb3_hybrid.common.policies import MultiPassQEnsemble
 from sb3_hybrid.common.spaces import hybrid_action_layout
@@ -193,3 +193,21 @@ def test_separate_actor_and_q_architectures():
 def test_algorithm_arguments_must_not_be_duplicated_in_policy_kwargs():
     with pytest.raises(ValueError, match="n_critics"):
         TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_kwargs={"n_critics": 1})
+
+
+def test_compiled_passes_train_like_the_plain_ones():
+    """compile_updates=True runs the same maths through torch.compile (MP-DQN: no smoothing noise, whose random
+    stream differs under compilation, so the two runs see identical numbers)."""
+
+    def trained(compile_updates: bool) -> list[th.Tensor]:
+        model = MPDQN("MlpPolicy", HybridBanditEnv(), learning_starts=32, batch_size=16, seed=0,
+                      compile_updates=compile_updates, policy_kwargs={"net_arch": [16]})
+        model.learn(56)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    untrained = MPDQN("MlpPolicy", HybridBanditEnv(), seed=0, policy_kwargs={"net_arch": [16]})
+    initial = [p.detach().clone() for p in untrained.policy.parameters()]
+    plain, compiled = trained(False), trained(True)
+    assert any(not th.equal(a, b) for a, b in zip(initial, plain, strict=True))  # training moved the weights
+    for a, b in zip(plain, compiled, strict=True):
+        th.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)

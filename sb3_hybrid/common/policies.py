@@ -164,6 +164,7 @@ class MultiPassQEnsemble(nn.Module):
         #: whether :meth:`regression_backward` and :meth:`q1_parameter_gradient` can run the hand-written backward
         #: pass (an activation whose derivative is known from its output); else they fall back to autograd
         self.manual_gradients = activation_fn in _ACTIVATION_BACKWARD
+        self._compiled: dict[str, Callable[..., Any]] = {}
         # A buffer, not a parameter: it moves with .to(device) but is never trained nor soft-updated.
         self.register_buffer("mask", th.as_tensor(layout.parameter_mask()), persistent=False)
 
@@ -279,18 +280,8 @@ class MultiPassQEnsemble(nn.Module):
         :return: the loss, the mean of Q_1 over the batch, and the gradient of the loss w.r.t. ``features``
             (summed over the networks) or ``None`` when ``features`` does not require one
         """
-        n, b = self.n_networks, features.shape[0]
-        inputs = parameters * self.mask[discrete] if self.multi_pass else parameters
-        first = th.baddbmm(self.biases[0], features.expand(n, *features.shape), self.state_weight)
-        first += th.matmul(inputs, self.parameter_weight)
-        out, activations = self._forward_saving(first, None)  # (n, B, K)
-        index = discrete.view(1, -1, 1).expand(n, -1, 1)
-        difference = out.gather(2, index) - target
-        loss = difference.square().mean(dim=(1, 2)).sum()
-        grad = th.zeros_like(out).scatter_(2, index, difference * (2.0 / b))
-        grads: list[th.Tensor] = []
-        grad = self._backward_saving(grad, activations, None, grads)
-        grads += [th.matmul(features.T, grad), th.matmul(inputs.T, grad), grad.sum(dim=1, keepdim=True)]
+        passes = self._compiled.get("regression", self._regression_gradients)
+        loss, mean_q, grads, feature_grad = passes(features, parameters, discrete, target, features.requires_grad)
         # ``grads`` runs from the last layer down; match it to the parameters in the same order.
         owners = [p for pair in zip(reversed(self.weights), reversed(self.biases[1:]), strict=True) for p in pair]
         owners += [self.state_weight, self.parameter_weight, self.biases[0]]
@@ -299,8 +290,40 @@ class MultiPassQEnsemble(nn.Module):
                 param.grad = value
             else:
                 param.grad += value
-        feature_grad = th.matmul(grad, self.state_weight.transpose(1, 2)).sum(dim=0) if features.requires_grad else None
-        return loss, out.gather(2, index)[0].mean(), feature_grad
+        return loss, mean_q, feature_grad
+
+    def _regression_gradients(
+        self, features: th.Tensor, parameters: th.Tensor, discrete: th.Tensor, target: th.Tensor, feature_grad: bool
+    ) -> tuple[th.Tensor, th.Tensor, list[th.Tensor], th.Tensor | None]:
+        n, b = self.n_networks, features.shape[0]
+        inputs = parameters * self.mask[discrete] if self.multi_pass else parameters
+        first = th.baddbmm(self.biases[0], features.expand(n, *features.shape), self.state_weight)
+        first += th.matmul(inputs, self.parameter_weight)
+        out, activations = self._forward_saving(first, None)  # (n, B, K)
+        index = discrete.view(1, -1, 1).expand(n, -1, 1)
+        taken = out.gather(2, index)
+        difference = taken - target
+        loss = difference.square().mean(dim=(1, 2)).sum()
+        grad = th.zeros_like(out).scatter_(2, index, difference * (2.0 / b))
+        grads: list[th.Tensor] = []
+        grad = self._backward_saving(grad, activations, None, grads)
+        grads += [th.matmul(features.T, grad), th.matmul(inputs.T, grad), grad.sum(dim=1, keepdim=True)]
+        features_grad = th.matmul(grad, self.state_weight.transpose(1, 2)).sum(dim=0) if feature_grad else None
+        return loss, taken[0].mean(), grads, features_grad
+
+    def compile_passes(self) -> None:
+        """Run the hand-written passes through :func:`torch.compile` from now on (the first calls compile them)."""
+        if self.manual_gradients:
+            self._compiled = {
+                "regression": th.compile(self._regression_gradients),
+                "q1_gradient": th.compile(self._q1_parameter_gradient),
+            }
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Compiled functions do not pickle or deep-copy; a copy runs the plain passes until compiled again.
+        state = dict(super().__getstate__())
+        state["_compiled"] = {}
+        return state
 
     @th.no_grad()
     def q1_parameter_gradient(self, features: th.Tensor, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -310,6 +333,9 @@ class MultiPassQEnsemble(nn.Module):
         :param parameters: joint scaled parameters (B, P)
         :return: the value and its gradient (B, P)
         """
+        return self._compiled.get("q1_gradient", self._q1_parameter_gradient)(features, parameters)
+
+    def _q1_parameter_gradient(self, features: th.Tensor, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         k, b = self.n_discrete, features.shape[0]
         shared = th.baddbmm(self.biases[0][:1], features.unsqueeze(0), self.state_weight[:1])  # (1, B, H)
         if self.multi_pass:

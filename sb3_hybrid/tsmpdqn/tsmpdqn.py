@@ -115,6 +115,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         transfer strategy, :func:`sb3_hybrid.fine_tune` with ``n - fine_tune_actor_steps`` critic steps (its
         first ``fine_tune_actor_steps`` env steps train a fresh actor against frozen Q-networks); it is reset
         to 0 when that run starts. Meant for RL Zoo, which loads ``-i model.zip`` with the hyperparameters
+    :param compile_updates: run the gradient step's no-grad tensor work (the Q target, the Q regression's and the
+        actor's hand-written backward passes) through :func:`torch.compile`; the first ``train`` call compiles it
+        (about 15 s on 2 CPU cores, and a C++ compiler is needed on CPU), which pays only in long runs; see the
+        README's benchmark section for what it gains
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
@@ -169,6 +173,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         fine_tune_actor_steps: int = 0,
+        compile_updates: bool = False,
         _init_setup_model: bool = True,
     ):
         super().__init__(
@@ -222,6 +227,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         #: update) and trains the actor alone against the frozen Q_1: the first phase of :func:`sb3_hybrid.fine_tune`
         self.critics_frozen = False
         self.fine_tune_actor_steps = fine_tune_actor_steps
+        self.compile_updates = compile_updates
+        self._compiled_q_target: Any = None
         #: ``num_timesteps`` after which a fine-tuning run unfreezes the critics (``None``: no such run pending);
         #: saved with the model, so that a run saved in its actor-only phase resumes correctly
         self._critics_unfreeze_at: int | None = None
@@ -434,6 +441,12 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.logger.record("train/actor_learning_rate", actor_learning_rate)
         target_noise = self.policy_noise if self.target_policy_noise is None else self.target_policy_noise
         assert self.replay_buffer is not None
+        q_target = self._q_target
+        if self.compile_updates:
+            if getattr(self, "_compiled_q_target", None) is None:
+                self.critic.qf.compile_passes()
+                self._compiled_q_target = th.compile(self._q_target)
+            q_target = self._compiled_q_target
 
         # Looked up once per call rather than per step (they change only when a network is replaced).
         actor_parameters = list(self.actor.parameters())
@@ -447,7 +460,7 @@ class TSMPDQN(OffPolicyAlgorithm):
             discrete, parameters = split_buffer_actions(replay_data.actions)
 
             if not self.critics_frozen:
-                target_q = self._q_target(
+                target_q = q_target(
                     replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
                 )
                 self.critic.optimizer.zero_grad()
@@ -537,6 +550,7 @@ class TSMPDQN(OffPolicyAlgorithm):
             "critic_target",
             "_batch_norm_stats",
             "_batch_norm_stats_target",
+            "_compiled_q_target",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
