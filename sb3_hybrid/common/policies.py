@@ -180,12 +180,19 @@ class MultiPassQEnsemble(nn.Module):
         layers = [(first, self.biases[0][index, 0])]
         return layers + [(w[index].T, b[index, 0]) for w, b in zip(self.weights, self.biases[1:], strict=True)]
 
+    def _hidden_weights(self) -> list[th.Tensor]:
+        # The ParameterList's own dict: indexing or iterating a ParameterList costs microseconds per element.
+        return list(self.weights._parameters.values())  # type: ignore[arg-type]
+
+    def _biases(self) -> list[th.Tensor]:
+        return list(self.biases._parameters.values())  # type: ignore[arg-type]
+
     def _layers(self, first: th.Tensor, networks: int | None) -> th.Tensor:
         """The output of the first layer ``first`` through the remaining layers."""
         hidden = first
-        for weight, bias in zip(self.weights, self.biases[1:], strict=True):
+        for weight, bias in zip(self._hidden_weights(), self._biases()[1:], strict=True):
             if networks is not None:
-                weight, bias = weight[: networks], bias[: networks]
+                weight, bias = weight[:networks], bias[:networks]
             hidden = th.baddbmm(bias, self.activation(hidden), weight)
         return hidden
 
@@ -198,7 +205,7 @@ class MultiPassQEnsemble(nn.Module):
         """
         state_weight: th.Tensor = self.state_weight
         parameter_weight: th.Tensor = self.parameter_weight
-        bias: th.Tensor = self.biases[0]
+        bias: th.Tensor = self._biases()[0]
         if networks is not None:
             state_weight, parameter_weight, bias = state_weight[:networks], parameter_weight[:networks], bias[:networks]
         n, k, b = state_weight.shape[0], self.n_discrete, features.shape[0]
@@ -231,7 +238,7 @@ class MultiPassQEnsemble(nn.Module):
         :param features: state features (B, F)
         :param parameters: joint scaled parameters (B, P)
         """
-        first = th.baddbmm(self.biases[0], features.expand(self.n_networks, *features.shape), self.state_weight)
+        first = th.baddbmm(self._biases()[0], features.expand(self.n_networks, *features.shape), self.state_weight)
         return self._layers(first + th.matmul(parameters, self.parameter_weight), None)
 
     # --- Hand-written backward passes ---------------------------------------------------------------------------
@@ -243,7 +250,7 @@ class MultiPassQEnsemble(nn.Module):
         """The first layer's output through the other layers, keeping each activation for the backward pass."""
         activate = _ACTIVATION_FORWARD_INPLACE[type(self.activation)]
         activations, hidden = [], first
-        for weight, bias in zip(self.weights, self.biases[1:], strict=True):
+        for weight, bias in zip(self._hidden_weights(), self._biases()[1:], strict=True):
             if networks is not None:
                 weight, bias = weight[:networks], bias[:networks]
             hidden = activate(hidden)
@@ -257,8 +264,9 @@ class MultiPassQEnsemble(nn.Module):
         """From the gradient of the output to that of the first layer's output; appends (weight, bias) gradients,
         last layer first, to ``weight_grads`` unless it is ``None``."""
         activation_backward = _ACTIVATION_BACKWARD[type(self.activation)]
+        weights = self._hidden_weights()
         for index in reversed(range(len(activations))):
-            weight, hidden = self.weights[index], activations[index]
+            weight, hidden = weights[index], activations[index]
             if networks is not None:
                 weight = weight[:networks]
             if weight_grads is not None:
@@ -283,8 +291,9 @@ class MultiPassQEnsemble(nn.Module):
         passes = self._compiled.get("regression", self._regression_gradients)
         loss, mean_q, grads, feature_grad = passes(features, parameters, discrete, target, features.requires_grad)
         # ``grads`` runs from the last layer down; match it to the parameters in the same order.
-        owners = [p for pair in zip(reversed(self.weights), reversed(self.biases[1:]), strict=True) for p in pair]
-        owners += [self.state_weight, self.parameter_weight, self.biases[0]]
+        biases = self._biases()
+        owners = [p for pair in zip(reversed(self._hidden_weights()), reversed(biases[1:]), strict=True) for p in pair]
+        owners += [self.state_weight, self.parameter_weight, biases[0]]
         for param, value in zip(owners, grads, strict=True):
             if param.grad is None:
                 param.grad = value
@@ -297,7 +306,7 @@ class MultiPassQEnsemble(nn.Module):
     ) -> tuple[th.Tensor, th.Tensor, list[th.Tensor], th.Tensor | None]:
         n, b = self.n_networks, features.shape[0]
         inputs = parameters * self.mask[discrete] if self.multi_pass else parameters
-        first = th.baddbmm(self.biases[0], features.expand(n, *features.shape), self.state_weight)
+        first = th.baddbmm(self._biases()[0], features.expand(n, *features.shape), self.state_weight)
         first += th.matmul(inputs, self.parameter_weight)
         out, activations = self._forward_saving(first, None)  # (n, B, K)
         index = discrete.view(1, -1, 1).expand(n, -1, 1)
@@ -337,7 +346,7 @@ class MultiPassQEnsemble(nn.Module):
 
     def _q1_parameter_gradient(self, features: th.Tensor, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         k, b = self.n_discrete, features.shape[0]
-        shared = th.baddbmm(self.biases[0][:1], features.unsqueeze(0), self.state_weight[:1])  # (1, B, H)
+        shared = th.baddbmm(self._biases()[0][:1], features.unsqueeze(0), self.state_weight[:1])  # (1, B, H)
         if self.multi_pass:
             own = (parameters.unsqueeze(0) * self.mask.unsqueeze(1)).view(1, k * b, -1)
             first = (th.matmul(own, self.parameter_weight[:1]).view(1, k, b, -1) + shared.unsqueeze(1)).view(1, k * b, -1)
@@ -732,6 +741,10 @@ class HybridPolicy(BasePolicy):
         return actions, state
 
     def set_training_mode(self, mode: bool) -> None:
+        # Called before every env step and every train call: walking the module tree to set a flag it already
+        # has costs more than the forward of these small networks.
+        if mode == self.training and self.actor.training == mode and self.critic.training == mode:
+            return
         self.actor.set_training_mode(mode)
         self.critic.set_training_mode(mode)
         self.training = mode
