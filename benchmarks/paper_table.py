@@ -71,18 +71,20 @@ CURVE_COLUMNS = ("method", "horizon", "seed", "train_primitives", "primitive_equ
 ROW_KEY = ("method", "horizon", "seed", "train_env", "eval_env", "strategy")
 
 # --- Time constants, measured on this project's 2-core machine with one torch thread per run ---------------
-# PROVISIONAL values until the --calibrate run of this commit's successor replaces them.
-# Measured with `python benchmarks/paper_table.py --calibrate` (see calibrate()): TRAIN is seconds of wall
-# time per 1000 training env steps (primitives; 0.3 s velocity steps for `continuous`) after learning
-# starts, at H = 20; EVAL seconds per 1000 env steps of deterministic rollouts (no gradient steps).
-# Two runs at once on 2 cores were assumed not to slow each other; other load on the machine does.
-# Remeasure after anything that changes the physics or the algorithms' speed, and paste the printed values.
-TRAIN_S_PER_1000 = {"tsmpdqn": 19.0, "mpdqn": 14.6, "discrete": 12.8, "continuous": 6.9}
-EVAL_S_PER_1000 = {"tsmpdqn": 7.6, "mpdqn": 7.6, "discrete": 8.9, "continuous": 1.8}
+# Measured with `python benchmarks/paper_table.py --calibrate` (see calibrate()) on 2026-12-12 at a load
+# average of 1.8-4.8 (other developers' jobs on the 2 cores): TRAIN is seconds of wall time per 1000
+# training env steps (primitives; 0.3 s velocity steps for `continuous`) after learning starts, at H = 20,
+# 2000 timed steps per method. EVAL is seconds per 1000 env steps without learning; these values were taken
+# with the untrained deterministic policy, whose primitives often stop on contact at once, and so are low
+# (calibrate() now times random actions instead; FACTS.md measured about 9.5 s per 1000 random hybrid
+# primitives). Two runs at once on 2 cores were assumed not to slow each other; other load does. Remeasure
+# after anything that changes the physics or the algorithms' speed, and paste the printed values.
+TRAIN_S_PER_1000 = {"tsmpdqn": 17.3, "mpdqn": 10.5, "discrete": 18.0, "continuous": 11.5}
+EVAL_S_PER_1000 = {"tsmpdqn": 2.3, "mpdqn": 4.5, "discrete": 20.2, "continuous": 1.6}
 #: mean robot time of one primitive (info["duration"], s) under uniformly random hybrid actions on
 #: PegSquare-v0 at H = 20, seed 0, 1000 primitives (measured by --calibrate); converts the primitive budget
 #: into the continuous baseline's velocity steps of equal simulated robot time
-PRIMITIVE_DURATION_S = 3.41
+PRIMITIVE_DURATION_S = 2.55
 
 PAPER = {  # success %, (square, triangle, pentagon); the table "Mean success rate in the simulation over 5 random seeds"
     ("tsmpdqn", 10): (87.4, 70.8, 65.2),
@@ -866,6 +868,9 @@ def write_report(settings: Settings) -> Path:
     budgets = sorted({int(r["train_primitives"]) for r in rows if r["strategy"] == "scratch"
                       and r["method"] in METHODS and METHODS[r["method"]].counts_primitives})
     budget = budgets[0] if len(budgets) == 1 else settings.budget
+    # the protocol as run (the rows), not as this invocation's flags say, wherever the CSV tells
+    trial_counts = sorted({int(r["trials"]) for r in rows})
+    trials = trial_counts[0] if len(trial_counts) == 1 else settings.trials
     cont = METHODS["continuous"]
     try:
         step_s = velocity_step_duration()
@@ -875,19 +880,23 @@ def write_report(settings: Settings) -> Path:
                      f"{settings.primitive_duration_s:g} s per primitive)")
     except Exception as error:  # the report must still be written when the env cannot be built
         cont_text = f"(could not read the velocity env: {error})"
-    observed = [(float(r["robot_time"]), int(r["train_primitives"])) for r in curves
-                if r["method"] in METHODS and METHODS[r["method"]].counts_primitives and int(r["train_primitives"]) > 0]
-    observed_text = ""
-    if observed:
-        last: dict[tuple[str, str, str], tuple[float, int]] = {}
-        for r in curves:
-            if r["method"] in METHODS and METHODS[r["method"]].counts_primitives:
-                last[_curve_key(r)] = (float(r["robot_time"]), int(r["train_primitives"]))
-        total_time = sum(t for t, _ in last.values())
-        total_prims = sum(p for _, p in last.values())
-        if total_prims:
-            observed_text = (f" In the primitive methods' own training runs a primitive took {total_time / total_prims:.2f} s "
-                             f"of robot time on average ({len(last)} runs).")
+    # robot time per primitive actually trained, per primitive method (the last curve point of each run)
+    last: dict[tuple[str, str, str], tuple[float, int]] = {}
+    for r in curves:
+        if r["method"] in METHODS and METHODS[r["method"]].counts_primitives and int(r["train_primitives"]) > 0:
+            last[_curve_key(r)] = (float(r["robot_time"]), int(r["train_primitives"]))
+    per_method = []
+    for name in METHODS:
+        runs = [v for k, v in last.items() if k[0] == name]
+        if runs:
+            mean_s = sum(t for t, _ in runs) / sum(p for _, p in runs)
+            per_method.append(f"{METHODS[name].label} {mean_s:.2f} s ({len(runs)} runs)")
+    observed_text = (" In the primitive methods' own training runs a primitive took on average " + ", ".join(per_method)
+                     + " of robot time.") if per_method else ""
+    decay = _shipped_decay_episodes()
+    sigma_text = (f"to 0 over {decay:,} episodes, of which this budget gives about {budget // 20:,} at H = 20 (more when "
+                  f"successes end episodes early), so sigma ends near {0.2 * (1 - min(1.0, budget / 20 / decay)):.2f}"
+                  if decay else "as the file says")
     lines = [
         "# The paper's simulation table, reproduced",
         "",
@@ -901,20 +910,20 @@ def write_report(settings: Settings) -> Path:
         "fine-tuned on the new shape), from the H = 20 square models of TS-MP-DQN and MP-DQN.",
         "",
         f"**Budgets.** {budget:,} primitives per training run for TS-MP-DQN, MP-DQN and Discrete; Continuous gets the",
-        f"same simulated robot time: {cont_text}.{observed_text} Fine-tuning: {settings.ft_actor_steps:,} primitives of",
+        f"same simulated robot time: {cont_text}.{observed_text} Fine-tuning (this command's defaults or flags):"
+        f" {settings.ft_actor_steps:,} primitives of",
         f"actor-only training, then {settings.ft_critic_steps:,} of actor and critics (`--ft-actor-steps`,",
         "`--ft-critic-steps`).",
         "",
-        f"**Evaluation.** Deterministic policy, {settings.trials} trials per shape reset with the fixed seeds "
-        f"{EVAL_SEED_BASE}-{EVAL_SEED_BASE + settings.trials - 1}",
+        f"**Evaluation.** Deterministic policy, {trials} trials per shape reset with the fixed seeds "
+        f"{EVAL_SEED_BASE}-{EVAL_SEED_BASE + trials - 1}",
         f"(training seeds {SEEDS[0]}-{SEEDS[-1]}; learning-curve seeds {CURVE_SEED_BASE}-"
         f"{CURVE_SEED_BASE + settings.curve_episodes - 1}). Success % below is the mean ± std over",
         "training seeds; \"seeds\" is how many are behind the cell; points are percentage points.",
         "",
         "**Smoothing schedule.** The main table keeps `hyperparams/tsmpdqn.yml` as it ships: sigma 0.2 decaying",
-        f"to 0 over 10,000 episodes, of which this budget gives about {budget // 20:,} at H = 20 (more when",
-        "successes end episodes early), so sigma stays near 0.2 for the whole run. `tsmpdqn_scaled` decays it over",
-        "budget / H episodes instead and is reported in its own section.",
+        f"{sigma_text} (if the file still starts at 0.2). `tsmpdqn_scaled` decays it over budget / H episodes",
+        "instead and is reported in its own section.",
         "",
         "| H | method | shape | strategy | ours (success %) | seeds | paper | |",
         "|---|---|---|---|---|---|---|---|",
@@ -960,11 +969,27 @@ def write_report(settings: Settings) -> Path:
               "`learning_curves.csv`).", ""]
     if budgets and len(budgets) > 1:
         lines += [f"Note: the CSV mixes training budgets ({', '.join(map(str, budgets))} primitives).", ""]
+    if len(trial_counts) > 1:
+        lines += [f"Note: the CSV mixes trial counts ({', '.join(map(str, trial_counts))}).", ""]
     settings.results_dir.mkdir(parents=True, exist_ok=True)
     path = settings.results_dir / "paper_table.md"
     _atomic_write_bytes(path, "\n".join(lines).encode())
     write_figure(settings, curves)
     return path
+
+
+def _shipped_decay_episodes() -> int | None:
+    """policy_noise_decay_episodes of tsmpdqn.yml's square entry (None if unreadable), for the report's text."""
+    try:
+        import yaml
+
+        import sb3_hybrid.zoo
+
+        entries = yaml.safe_load((sb3_hybrid.zoo.hyperparams_dir() / "tsmpdqn.yml").read_text())
+        entry = entries[METHODS["tsmpdqn"].env_id("square")]
+        return int(entry.get("policy_noise_decay_episodes", 10_000))  # TSMPDQN's default when the file omits it
+    except Exception:
+        return None
 
 
 def write_figure(settings: Settings, curves: list[dict[str, str]]) -> Path | None:
@@ -1041,12 +1066,16 @@ def calibrate(settings: Settings, steps: int) -> None:
         start = time.perf_counter()
         model.learn(steps, reset_num_timesteps=False)
         train[name] = (time.perf_counter() - start) / steps * 1000
+        # Evaluation cost is the env's (the policy's forward pass is negligible) and grows with the robot time
+        # of the actions; an untrained policy repeats one action (often one stopped by contact at once), so the
+        # env is timed under random actions, which span the primitives' durations.
         eval_env = make_venv(setup, spec.env_id("square"), 1, None, evaluation=True)
+        eval_env.seed(0)
+        eval_env.action_space.seed(0)
+        eval_env.reset()
         n_steps, start = 0, time.perf_counter()
-        obs = eval_env.reset()
         while n_steps < 300:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, _, _ = eval_env.step(action)
+            eval_env.step([eval_env.action_space.sample()])
             n_steps += 1
         evaluation[name] = (time.perf_counter() - start) / n_steps * 1000
         print(f"{name}: train {train[name]:.1f} s / 1000 steps, evaluation {evaluation[name]:.1f} s / 1000 steps", flush=True)
