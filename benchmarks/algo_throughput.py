@@ -4,7 +4,8 @@ All algorithms get the same networks (2 x 128 ReLU), batch (128), one torch thre
 process; their replay buffers are filled with the same number of random transitions first, then
 ``train()`` is timed alone. Rounds alternate between the contenders so that machine noise hits all of
 them; the printed ratios are medians over rounds of per-round ratios. Targets: TSMPDQN >= 1.0x and
-MPDQN >= 1.3x TD3 at equal policy delay (1). The multi-pass forward of one Q-network (all K passes in one
+MPDQN >= 1.3x TD3 at equal policy delay (1), printed for the default (eager) path and for
+``compile_updates=True`` (compiled during the warm-up, not timed). The multi-pass forward of one Q-network (all K passes in one
 batched call) is also timed against a Python loop over K, for the record.
 
 Usage: ``python benchmarks/algo_throughput.py [--rounds 20] [--steps 100]`` (the machine's noise is large: many short
@@ -113,12 +114,14 @@ def main() -> None:
     contenders = {
         "TSMPDQN": _filled(TSMPDQN("MlpPolicy", _hybrid_env(), **common)),
         "MPDQN": _filled(MPDQN("MlpPolicy", _hybrid_env(), **common)),
+        "TSMPDQN compiled": _filled(TSMPDQN("MlpPolicy", _hybrid_env(), compile_updates=True, **common)),
+        "MPDQN compiled": _filled(MPDQN("MlpPolicy", _hybrid_env(), compile_updates=True, **common)),
         "TD3 (policy_delay=1)": _filled(TD3("MlpPolicy", _box_env(), policy_delay=1, **common)),
         "TD3 (default delay 2)": _filled(TD3("MlpPolicy", _box_env(), **common)),
     }
     rates: dict[str, list[float]] = {name: [] for name in contenders}
     names = list(contenders)
-    for name in names:  # warm-up: first calls allocate
+    for name in names:  # warm-up: first calls allocate (and compile, for compile_updates=True)
         contenders[name].train(gradient_steps=10, batch_size=BATCH)
     for round_index in range(args.rounds):
         # Rotate the order, so that no contender always runs right after the same neighbour.
@@ -134,7 +137,7 @@ def main() -> None:
         rounds = ", ".join(f"{v:.0f}" for v in values)
         print(f"{name:24s} {statistics.median(values):8.1f} gradient steps/s (rounds: {rounds})")
     base = statistics.median(rates["TD3 (policy_delay=1)"])
-    for name, target in (("TSMPDQN", 1.0), ("MPDQN", 1.3)):
+    for name, target in (("TSMPDQN", 1.0), ("MPDQN", 1.3), ("TSMPDQN compiled", 1.0), ("MPDQN compiled", 1.3)):
         ratios = [a / b for a, b in zip(rates[name], rates["TD3 (policy_delay=1)"], strict=True)]
         ratio = statistics.median(ratios)
         verdict = "met" if ratio >= target else "MISSED"

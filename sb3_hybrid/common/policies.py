@@ -741,12 +741,15 @@ class HybridPolicy(BasePolicy):
         return actions, state
 
     def set_training_mode(self, mode: bool) -> None:
-        # Called before every env step and every train call: walking the module tree to set a flag it already
-        # has costs more than the forward of these small networks.
-        if mode == self.training and self.actor.training == mode and self.critic.training == mode:
-            return
-        self.actor.set_training_mode(mode)
-        self.critic.set_training_mode(mode)
+        # Called before every env step and every train call, alternating: Module.train's recursive walk costs more
+        # than these small networks' forward, so the flag is set on a list of the modules made at the first call
+        # (the actor and the critic keep their modules for the policy's life).
+        modules = self.__dict__.get("_mode_modules")
+        if modules is None:
+            modules = [*self.actor.modules(), *self.critic.modules()]
+            self.__dict__["_mode_modules"] = modules
+        for module in modules:
+            object.__setattr__(module, "training", mode)
         self.training = mode
 
 

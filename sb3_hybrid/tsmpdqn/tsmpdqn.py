@@ -330,6 +330,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.actor_target = self.policy.actor_target
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
+        self.__dict__.pop("_train_tensors", None)
         self._batch_norm_stats = get_parameters_by_name(self.critic, ["running_"]) + get_parameters_by_name(
             self.actor, ["running_"]
         )
@@ -448,9 +449,13 @@ class TSMPDQN(OffPolicyAlgorithm):
                 self._compiled_q_target = th.compile(self._q_target)
             q_target = self._compiled_q_target
 
-        # Looked up once per call rather than per step (they change only when a network is replaced).
-        actor_parameters = list(self.actor.parameters())
-        target_tensors = self._target_update_tensors()
+        # Made once, not per call: walking the modules for their parameters costs as much as a gradient step
+        # (a network replaced by _create_aliases, or the critics frozen or unfrozen, makes them anew).
+        cached = self.__dict__.get("_train_tensors")
+        if cached is None or cached[0] != self.critics_frozen:
+            cached = (self.critics_frozen, list(self.actor.parameters()), self._target_update_tensors())
+            self.__dict__["_train_tensors"] = cached
+        _, actor_parameters, target_tensors = cached
         # Losses are kept as tensors and read once after the loop: one host sync per call, not three per step.
         actor_losses, critic_losses, mean_qs = [], [], []
         for _ in range(gradient_steps):
@@ -551,6 +556,7 @@ class TSMPDQN(OffPolicyAlgorithm):
             "_batch_norm_stats",
             "_batch_norm_stats_target",
             "_compiled_q_target",
+            "_train_tensors",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
