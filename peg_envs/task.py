@@ -185,8 +185,9 @@ class PegTask:
 
     def __post_init__(self) -> None:
         check_vector("hole_noise_std", self.hole_noise_std, 3, low=0.0)
-        for name in ("start_height", "goal_depth", "reward_unit", "workspace_half_width", "workspace_height",
-                     "workspace_depth"):
+        # start_height may be negative: a start inside the hole (the tests start there to probe its walls)
+        check_number("start_height", self.start_height)
+        for name in ("goal_depth", "reward_unit", "workspace_half_width", "workspace_height", "workspace_depth"):
             check_number(name, getattr(self, name), low=0.0, low_open=True)
         for name in ("start_xy_range", "start_yaw_range", "success_tolerance", "success_radius"):
             check_number(name, getattr(self, name), low=0.0)
