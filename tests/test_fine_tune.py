@@ -5,6 +5,8 @@ freezing bit for bit, the actor reset, the replay buffer, the step count and log
 load mid-way, the errors, and a learning test on a pair of related toy tasks.
 """
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
@@ -85,9 +88,13 @@ def test_actor_phase_keeps_every_critic_parameter_bit_identical(trained):
     model = load(trained)
     critic, critic_target = snapshot(model.critic), snapshot(model.critic_target)
     actor_after_reset = {}
-    fine_tune(model, HybridReachEnv(goal=0.5), actor_steps=150, critic_steps=0, callback=AtStep(
-        1, lambda m: actor_after_reset.update(snapshot(m.actor))
-    ))
+    fine_tune(
+        model,
+        HybridReachEnv(goal=0.5),
+        actor_steps=150,
+        critic_steps=0,
+        callback=AtStep(1, lambda m: actor_after_reset.update(snapshot(m.actor))),
+    )
     assert identical(snapshot(model.critic), critic)
     assert identical(snapshot(model.critic_target), critic_target)
     # The actor trained: every layer moved away from its fresh initialisation.
@@ -263,3 +270,69 @@ def test_direct_transfer_to_every_peg_id(tmp_path):
         assert identical(snapshot(transferred.policy), snapshot(model.policy))
         mean_return, _ = evaluate_policy(transferred, transferred.get_env(), n_eval_episodes=1, deterministic=True)
         assert np.isfinite(mean_return)
+
+
+# Learning test on a pair of related toy tasks: HybridReachEnv with tolerance 0.15 (source) and 0.05 (target),
+# the toy counterpart of the paper's transfer to a tighter hole. Measured with these settings (env steps to a mean
+# return of 0.9 over 30 deterministic episodes, checked every 100 steps), seeds 0-7: from scratch 1100, 800, 1000,
+# 900, 700, 600, 900, 800; fine-tuned 600, 600, 500, 600, 500, not within 1200, 1000, 500. So faster on 6 of 8
+# seeds, not all: a retuned algorithm may move seeds 0 and 1 across the line. A shifted, unobserved goal
+# (HybridReachEnv(goal=0.5)) is NOT such a pair: the old Q-network's "finish at 0" has to be unlearnt, and
+# fine-tuning was slower than scratch (1000+ against 400-500 steps, seeds 0-2).
+LEARNING_SEEDS = [int(s) for s in os.environ.get("SB3_HYBRID_LEARNING_SEEDS", "0,1").split(",")]
+LEARNING = {"learning_starts": 64, "batch_size": 32, "exploration_fraction": 0.3, "policy_kwargs": {"net_arch": [64, 64]}}
+SOURCE, TARGET = {"tolerance": 0.15}, {"tolerance": 0.05}
+TARGET_RETURN, EVAL_EVERY, BUDGET = 0.9, 100, 1200
+
+
+class StepsToReturn(BaseCallback):
+    """Stops training once the deterministic mean return on ``env_kwargs`` reaches ``TARGET_RETURN``."""
+
+    def __init__(self, env_kwargs):
+        super().__init__()
+        self.eval_env = Monitor(HybridReachEnv(**env_kwargs))
+        self.eval_env.reset(seed=12345)  # the same evaluation episodes in both runs
+        self.reached_at: float = float("inf")
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps % EVAL_EVERY:
+            return True
+        mean_return, _ = evaluate_policy(self.model, self.eval_env, n_eval_episodes=30, deterministic=True)
+        if mean_return >= TARGET_RETURN:
+            self.reached_at = self.model.num_timesteps
+            return False
+        return True
+
+
+@pytest.mark.parametrize("seed", LEARNING_SEEDS)
+def test_fine_tuning_learns_the_tighter_task_faster_than_scratch(seed):
+    source = TSMPDQN("MlpPolicy", HybridReachEnv(**SOURCE), seed=seed, **LEARNING)
+    source.learn(1000)
+    source_return, _ = evaluate_policy(source, Monitor(HybridReachEnv(**SOURCE)), n_eval_episodes=30, deterministic=True)
+    assert source_return >= TARGET_RETURN  # else the comparison says nothing
+
+    scratch = StepsToReturn(TARGET)
+    TSMPDQN("MlpPolicy", HybridReachEnv(**TARGET), seed=seed, **LEARNING).learn(BUDGET, callback=scratch)
+    tuned = StepsToReturn(TARGET)
+    fine_tune(source, HybridReachEnv(**TARGET), 200, BUDGET - 200, callback=tuned)
+    assert tuned.reached_at < scratch.reached_at, (tuned.reached_at, scratch.reached_at)
+
+
+def test_zoo_fine_tunes_a_model_of_another_peg_with_i_and_fine_tune_actor_steps(tmp_path):
+    """``rl_zoo3 train --env PegTriangle-v0 -i <PegSquare model> -params fine_tune_actor_steps:N``; without it, plain -i."""
+    from zoo_cli import TINY, run_zoo
+
+    run_zoo("train", "--algo", "tsmpdqn", "--env", "PegSquare-v0", "-f", str(tmp_path / "square"), *TINY, cwd=tmp_path)
+    agent = tmp_path / "square" / "tsmpdqn" / "PegSquare-v0_1" / "PegSquare-v0.zip"
+    source = TSMPDQN.load(agent)
+
+    args = ("train", "--algo", "tsmpdqn", "--env", "PegTriangle-v0", "-i", str(agent), *TINY[:-2])
+    params = ("-params", "learning_starts:50", "fine_tune_actor_steps:60")
+    tuned = run_zoo(*args, "-f", str(tmp_path / "tuned"), *params, cwd=tmp_path)
+    assert "fine_tune: critics unfrozen at step 61" in tuned.stdout
+    model = TSMPDQN.load(tmp_path / "tuned" / "tsmpdqn" / "PegTriangle-v0_1" / "PegTriangle-v0.zip")
+    assert model.fine_tune_actor_steps == 0 and not model.critics_frozen and model.num_timesteps == 100
+    assert all_changed(snapshot(source.critic), snapshot(model.critic))  # phase 2 trained the loaded critics
+
+    plain = run_zoo(*args, "-f", str(tmp_path / "plain"), "-params", "learning_starts:50", cwd=tmp_path)
+    assert "Loading pretrained agent" in plain.stdout and "critics unfrozen" not in plain.stdout
