@@ -71,19 +71,18 @@ CURVE_COLUMNS = ("method", "horizon", "seed", "train_primitives", "primitive_equ
 ROW_KEY = ("method", "horizon", "seed", "train_env", "eval_env", "strategy")
 
 # --- Time constants, measured on this project's 2-core machine with one torch thread per run ---------------
-# Measured with `python benchmarks/paper_table.py --calibrate` (see calibrate()) on 2026-12-12 at a load
-# average of 1.8-4.8 (other developers' jobs on the 2 cores): TRAIN is seconds of wall time per 1000
-# training env steps (primitives; 0.3 s velocity steps for `continuous`) after learning starts, at H = 20,
-# 2000 timed steps per method. EVAL is seconds per 1000 env steps without learning; these values were taken
-# with the untrained deterministic policy, whose primitives often stop on contact at once, and so are low
-# (calibrate() now times random actions instead; FACTS.md measured about 9.5 s per 1000 random hybrid
-# primitives). Two runs at once on 2 cores were assumed not to slow each other; other load does. Remeasure
-# after anything that changes the physics or the algorithms' speed, and paste the printed values.
-TRAIN_S_PER_1000 = {"tsmpdqn": 17.3, "mpdqn": 10.5, "discrete": 18.0, "continuous": 11.5}
-EVAL_S_PER_1000 = {"tsmpdqn": 2.3, "mpdqn": 4.5, "discrete": 20.2, "continuous": 1.6}
+# Measured with `python benchmarks/paper_table.py --calibrate` (see calibrate()) on 2026-12-12, load average
+# 1.0 at the start and 6.5 at the end (other developers' jobs on the same 2 cores): TRAIN is seconds of wall
+# time per 1000 training env steps (primitives; 0.3 s velocity steps for `continuous`) after learning starts,
+# at H = 20, 2000 timed steps per method; EVAL is seconds per 1000 env steps under random actions, without
+# learning. An earlier run under load 1.8-4.8 gave TRAIN 17.3 / 10.5 / 18.0 / 11.5: on this shared machine
+# the constants hold to about +-50 %. Two runs at once on 2 cores are assumed not to slow each other.
+# Remeasure after anything that changes the physics or the algorithms' speed, and paste the printed values.
+TRAIN_S_PER_1000 = {"tsmpdqn": 11.0, "mpdqn": 11.2, "discrete": 17.2, "continuous": 18.4}
+EVAL_S_PER_1000 = {"tsmpdqn": 5.8, "mpdqn": 6.7, "discrete": 13.8, "continuous": 2.3}
 #: mean robot time of one primitive (info["duration"], s) under uniformly random hybrid actions on
-#: PegSquare-v0 at H = 20, seed 0, 1000 primitives (measured by --calibrate); converts the primitive budget
-#: into the continuous baseline's velocity steps of equal simulated robot time
+#: PegSquare-v0 at H = 20, seed 0, 1000 primitives (measured by --calibrate, 2.551 s in both runs); converts
+#: the primitive budget into the continuous baseline's velocity steps of equal simulated robot time
 PRIMITIVE_DURATION_S = 2.55
 
 PAPER = {  # success %, (square, triangle, pentagon); the table "Mean success rate in the simulation over 5 random seeds"
