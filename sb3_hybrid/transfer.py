@@ -158,7 +158,7 @@ def reinitialise_actor(model: TSMPDQN) -> None:
     model.actor.load_state_dict(fresh)
     model.actor_target.load_state_dict(fresh)
     model.actor.optimizer = policy.optimizer_class(  # type: ignore[call-arg]
-        model.actor.parameters(), lr=model.actor_lr_schedule(1.0), **policy.optimizer_kwargs
+        model.actor.parameters(), lr=model.actor_lr_schedule(1.0), **policy._build_optimizer_kwargs()
     )
 
 
