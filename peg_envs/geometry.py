@@ -90,8 +90,23 @@ def peg_mesh_xml(shape: PegShape, length: float, name: str = "peg") -> str:
     return f'<mesh name="{name}" vertex="{_fmt(np.ravel(verts))}"/>'
 
 
+#: height step between the visual wall tops (m), see :func:`hole_geoms_xml`: at least 40 depth-buffer steps of the
+#: default camera (about 1.2 um at its 0.27 m distance) and far below a pixel (about 1 mm at 320 x 240)
+VISUAL_TOP_STEP = 0.05e-3
+#: the highest visual wall top above the true one (m); a round hole's 48 walls share it in smaller steps
+VISUAL_TOP_SPAN = 0.5e-3
+
+
 def hole_geoms_xml(shape: PegShape, depth: float, wall_thickness: float, plate_thickness: float, geom_class: str) -> str:
     """Geoms of the hole, in a body whose origin is the hole centre on its top surface (z up).
+
+    The contact geoms (floor and walls, class ``geom_class``) overlap outside the hole with coplanar top faces,
+    which the renderer draws as flickering speckles (z-fighting). The walls are therefore drawn by visual-only
+    copies (``contype=0 conaffinity=0``, group 0) whose tops and outer faces stand ``(i + 1) * step`` higher and
+    further out (wall ``i``; ``step`` = :data:`VISUAL_TOP_STEP`, or less so that no top is more than
+    :data:`VISUAL_TOP_SPAN` high), so that no two drawn faces are coplanar; the contact walls themselves are
+    unchanged and sit in group 3, which MuJoCo's renderer and viewer hide by default. The physics never sees the
+    copies: simulated trajectories are bit-identical to those of the walls alone.
 
     :param depth: depth of the hole, from the top surface to the floor (m)
     :param wall_thickness: radial thickness of each wall (m)
@@ -106,11 +121,24 @@ def hole_geoms_xml(shape: PegShape, depth: float, wall_thickness: float, plate_t
         f'<geom name="floor" class="{geom_class}" type="box" size="{_fmt((outer, outer, plate_thickness / 2))}" '
         f'pos="0 0 {-depth - plate_thickness / 2:.6g}"/>'
     ]
-    for i, phi in enumerate(shape.wall_normals()):
+    normals = shape.wall_normals()
+    step = min(VISUAL_TOP_STEP, VISUAL_TOP_SPAN / len(normals))
+    visuals = []
+    for i, phi in enumerate(normals):
+        quat = _fmt((math.cos(phi / 2), 0.0, 0.0, math.sin(phi / 2)))
+        c, s = math.cos(phi), math.sin(phi)
         r = a + wall_thickness / 2
-        quat = (math.cos(phi / 2), 0.0, 0.0, math.sin(phi / 2))
         geoms.append(
             f'<geom name="wall{i}" class="{geom_class}" type="box" size="{_fmt((wall_thickness / 2, half_len, depth / 2))}" '
-            f'pos="{_fmt((r * math.cos(phi), r * math.sin(phi), -depth / 2))}" quat="{_fmt(quat)}"/>'
+            f'pos="{_fmt((r * c, r * s, -depth / 2))}" quat="{quat}" group="3"/>'
         )
-    return "\n".join(geoms)
+        # the copy keeps the inner face (the hole's edge) and the bottom, and grows by eps at the top and outside
+        eps = (i + 1) * step
+        rv = a + (wall_thickness + eps) / 2
+        visuals.append(
+            f'<geom name="wall{i}_visual" class="{geom_class}" type="box" contype="0" conaffinity="0" group="0" '
+            f'mass="0" size="{_fmt(((wall_thickness + eps) / 2, half_len + eps, (depth + eps) / 2))}" '
+            f'pos="{_fmt((rv * c, rv * s, (eps - depth) / 2))}" quat="{quat}"/>'
+        )
+    # after the contact geoms, so that those keep their ids and order
+    return "\n".join(geoms + visuals)
