@@ -31,3 +31,19 @@ register(id="PegReal-v0", entry_point="peg_envs.real:PegRealEnv")
 SIM_ENV_IDS = tuple(f"Peg{name}-v0" for name in _TASKS)
 DISCRETE_ENV_IDS = tuple(f"Peg{name}Discrete-v0" for name in _TASKS)
 VELOCITY_ENV_IDS = tuple(f"Peg{name}Velocity-v0" for name in _TASKS)
+
+
+def __getattr__(name: str) -> Any:
+    """``__version__``: the version of the distribution ``sb3-hybrid`` that ships this package (as
+    ``sb3_hybrid.__version__``; pyproject.toml is the one place it is written). Read on first access, so that
+    importing this package does not import :mod:`importlib.metadata` (about 15 ms)."""
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("sb3-hybrid")
+        except PackageNotFoundError:  # the source tree on sys.path without an install
+            value = "0+unknown"
+        globals()["__version__"] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -2,8 +2,12 @@
 
 RL Zoo checks ``--algo`` against ``rl_zoo3.utils.ALGOS`` before it imports ``--gym-packages`` and has no
 plugin entry point, so the registration has to happen while RL Zoo's own modules are being imported.
-The wheel installs this file as the top-level module ``_sb3_hybrid_zoo_hook`` and a ``.pth`` file that
-imports it at interpreter start-up. It only puts a finder on ``sys.meta_path``: it imports neither torch,
+The wheel installs this file as the top-level module ``_sb3_hybrid_zoo_hook`` and two start-up files beside
+it in site-packages: ``_sb3_hybrid_zoo.pth``, whose ``import`` line calls :func:`install` on Python 3.14 and
+older, and ``_sb3_hybrid_zoo.start`` (PEP 829), whose entry point ``_sb3_hybrid_zoo_hook:install`` Python
+3.15 and newer call instead (a matching ``.start`` file disables the ``.pth`` file's ``import`` lines, which
+later Pythons ignore altogether). :func:`install` is idempotent, so it does no harm when both run.
+It only puts a finder on ``sys.meta_path``: it imports neither torch,
 Stable-Baselines3, RL Zoo nor ``sb3_hybrid`` (whose ``__init__`` imports torch), and it does not import
 ``importlib.abc`` or ``importlib.util`` (what a start-up file costs every Python process matters).
 
@@ -54,7 +58,8 @@ class ZooRegistrationFinder:
 
 
 def install() -> None:
-    """Put the finder first on ``sys.meta_path`` (once), unless ``SB3_HYBRID_NO_ZOO_HOOK`` is set."""
+    """Put the finder first on ``sys.meta_path`` (once, however often it is called), unless
+    ``SB3_HYBRID_NO_ZOO_HOOK`` is set. The entry point of the start-up files; takes no arguments (PEP 829)."""
     if os.environ.get("SB3_HYBRID_NO_ZOO_HOOK"):
         return
     # Compared by name: the same file may also be imported as ``sb3_hybrid._zoo_hook`` (another class object).

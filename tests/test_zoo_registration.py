@@ -54,6 +54,20 @@ def test_explicit_registration_without_startup_files():
     assert python(code, "-S") == "True"
 
 
+def test_start_file_entry_point_alone_registers(tmp_path):
+    # Python >= 3.15 calls the PEP 829 entry point of _sb3_hybrid_zoo.start instead of the .pth's import line:
+    # with no start-up file run (-S), calling that entry point is enough for RL Zoo to know the algorithms.
+    paths = [p for p in sys.path if p]
+    (entry_point,) = (Path(__file__).parent.parent / "_sb3_hybrid_zoo.start").read_text().split()
+    code = (
+        f"import pkgutil, sys; sys.path[:0] = {paths!r}; "
+        f"pkgutil.resolve_name({entry_point!r})(); "
+        "from rl_zoo3 import ALGOS; from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER; "
+        "print('tsmpdqn' in ALGOS, 'tsmpdqn' in HYPERPARAMS_SAMPLER)"
+    )
+    assert python(code, "-S") == "True True"
+
+
 def test_user_custom_envs_module_is_not_shadowed(tmp_path):
     (tmp_path / "custom_envs.py").write_text("MARK = 'user'\n")
     assert python("import rl_zoo3.import_envs, custom_envs; print(custom_envs.MARK)", cwd=tmp_path) == "user"
