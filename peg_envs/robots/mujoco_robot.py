@@ -178,7 +178,7 @@ class MujocoRobot(Robot):
         self._rng = np.random.default_rng(seed)
         self._alpha = 1.0 if filter_cutoff is None else 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * control_period)
         self._tare = np.zeros(6)
-        self._tare_floats = (0.0,) * 6
+        self._tare_floats: tuple[float, ...] = (0.0,) * 6
         # without noise and filter the wrench is the tared reading, computed in floats (this runs every period)
         self._raw_wrench = not (force_noise or torque_noise) and filter_cutoff is None
         self._filtered = np.zeros(6)
