@@ -71,7 +71,7 @@ def test_wheel_holds_startup_files_types_and_license(wheel):
     assert meta["Requires-Python"] == PYPROJECT["project"]["requires-python"]
     requires = [r.replace("'", '"') for r in meta.get_all("Requires-Dist")]
     assert any(r.startswith("rl-zoo3[plots]") and r.endswith('extra == "zoo"') for r in requires), requires
-    assert any(r.startswith("psycopg2-binary") and r.endswith('extra == "test"') for r in requires), requires
+    assert any(r.startswith("psycopg[binary]") and r.endswith('extra == "test"') for r in requires), requires
     assert "Typing :: Typed" in meta.get_all("Classifier")
     assert any(url.startswith("Paper, https://arxiv.org/abs/2110.12618") for url in meta.get_all("Project-URL"))
 
