@@ -1,9 +1,11 @@
 """Replay buffers for hybrid actions, built on SB3's own buffers.
 
 Each transition stores its action as one float row ``[k, x_1 ... x_P]`` with the parameters scaled to
-``[-1, 1]``. Seen from SB3 that row is an ordinary Box action of shape ``(1 + P,)``, so the plain, n-step,
-Dict-observation and HER buffers (and their pickled save/load) work unchanged: the classes here only
-translate the hybrid ``Tuple`` action space into that Box before handing over to SB3.
+``[-1, 1]``, whichever of the three forms the env writes its action space in (see
+:mod:`sb3_hybrid.common.spaces`): the row holds the flat parameters of all K actions. Seen from SB3 that row
+is an ordinary Box action of shape ``(1 + P,)``, so the plain, n-step, Dict-observation and HER buffers (and
+their pickled save/load) work unchanged: the classes here only translate the hybrid ``Tuple`` action space
+into that Box before handing over to SB3.
 """
 
 from __future__ import annotations
@@ -16,18 +18,19 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer, NStepReplayBuffer, ReplayBuffer
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from sb3_hybrid.common.spaces import check_hybrid_structure
+from sb3_hybrid.common.spaces import hybrid_action_parts
 
 
 def buffer_action_space(action_space: spaces.Space) -> spaces.Box:
     """The Box that a stored row ``[k, x scaled to [-1, 1]]`` lives in, for a hybrid action space.
 
-    :param action_space: a hybrid action space ``Tuple((Discrete(K), Box(low, high, (P,))))``
+    :param action_space: a hybrid action space in any of the three forms (flat ``Tuple((Discrete(K), Box(P)))``,
+        nested or per-action Boxes): the row holds all P parameters either way
     """
     if isinstance(action_space, spaces.Box):  # already converted, e.g. a buffer re-created from its own space
         return action_space
-    discrete, box = check_hybrid_structure(action_space)
-    n_parameters = int(box.shape[0])
+    _, discrete, boxes = hybrid_action_parts(action_space)
+    n_parameters = sum(int(box.shape[0]) for box in boxes)
     low = np.concatenate([[0.0], -np.ones(n_parameters)]).astype(np.float32)
     high = np.concatenate([[int(discrete.n) - 1.0], np.ones(n_parameters)]).astype(np.float32)
     return spaces.Box(low, high, dtype=np.float32)

@@ -1,7 +1,8 @@
 """Tiny hybrid-action environments with a known optimal return, for tests and quick checks.
 
-All take ``(k, x)`` actions from ``Tuple((Discrete(K), Box(-1, 1, (P,))))`` and declare their parameter
-layout through ``action_parameter_sizes``.
+Most take ``(k, x)`` actions from ``Tuple((Discrete(K), Box(-1, 1, (P,))))`` and declare their parameter
+layout through ``action_parameter_sizes``; :class:`HybridFormBanditEnv` writes its action space in any of the
+three forms of :mod:`sb3_hybrid.common.spaces` (flat, nested, per-action Boxes), with different bounds per action.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_hybrid.common.spaces import check_hybrid_action, hybrid_action_layout
+from sb3_hybrid.common.spaces import FLAT, NESTED, PER_ACTION, check_hybrid_action, hybrid_action_form, hybrid_action_layout
 
 
 class HybridBanditEnv(gym.Env):
@@ -208,3 +209,89 @@ class HybridGoalReachEnv(gym.Env):
         terminated = reward == 0.0
         truncated = not terminated and self._steps >= self.max_steps
         return obs, reward, terminated, truncated, {"is_success": terminated}
+
+
+class HybridFormBanditEnv(gym.Env):
+    """:class:`HybridBanditEnv` with its action space written in any of the three forms, each action's
+    parameters in bounds of their own, and optionally a ``Tuple`` observation.
+
+    In the scaled space ``[-1, 1]`` the task is exactly HybridBanditEnv's, so the same budgets apply; an
+    algorithm that ignores an action's own bounds (e.g. treats every parameter as lying in ``[-1, 1]``)
+    cannot reach the targets ``1 + t`` and ``10 - 10 t``.
+
+    ====================  ==============================================================================
+    Observation           ``[one-hot(c) (3), t]`` (Box), or with ``tuple_observation=True``
+                          ``(array([t]), c)`` from ``Tuple(Box(-1, 1, (1,)), Discrete(3))``
+    Action                0 "jump": one parameter in [0, 2] (float32); 1 "run": two parameters in
+                          [-1, 1] x [0, 20] (float64 in the per-action forms); 2 "stop": none.
+                          ``"flat"``: ``Tuple(Discrete(3), Box([0, -1, 0], [2, 1, 20]))``, layout (1, 2, 0);
+                          ``"nested"``: ``Tuple(Discrete(3), Tuple(Box_0, Box_1, Box(shape (0,))))``;
+                          ``"per_action"``: ``Tuple(Discrete(3), Box_0, Box_1)`` (stop's Box left out)
+    Reward                k != c: 0. k == c: jump gives ``1 - |x - (1 + t)|``, run
+                          ``1 - (|x_1 - t| + |x_2 - (10 - 10 t)| / 10) / 2``, stop gives 1
+    Termination           after the single step
+    Optimal return        1.0 (a uniformly random policy averages about 0.19, as HybridBanditEnv)
+    ====================  ==============================================================================
+
+    :param action_form: ``"flat"``, ``"nested"`` or ``"per_action"``
+    :param tuple_observation: give the observation as a ``Tuple(Box, Discrete)`` (for the README's recipe:
+        ``gymnasium.wrappers.FlattenObservation``)
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    action_parameter_sizes = (1, 2, 0)
+    optimal_return = 1.0
+
+    def __init__(self, action_form: str = NESTED, tuple_observation: bool = False, render_mode: str | None = None):
+        self.render_mode = render_mode
+        self.tuple_observation = tuple_observation
+        if tuple_observation:
+            self.observation_space: spaces.Space = spaces.Tuple(
+                (spaces.Box(-1.0, 1.0, (1,), dtype=np.float32), spaces.Discrete(3))
+            )
+        else:
+            self.observation_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        jump = spaces.Box(0.0, 2.0, (1,), dtype=np.float32)
+        run = spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, 20.0]), dtype=np.float64)
+        stop = spaces.Box(-1.0, 1.0, (0,), dtype=np.float32)
+        if action_form == FLAT:
+            box = spaces.Box(np.array([0.0, -1.0, 0.0], np.float32), np.array([2.0, 1.0, 20.0], np.float32), dtype=np.float32)
+            self.action_space: spaces.Tuple = spaces.Tuple((spaces.Discrete(3), box))
+        elif action_form == NESTED:
+            self.action_space = spaces.Tuple((spaces.Discrete(3), spaces.Tuple((jump, run, stop))))
+        elif action_form == PER_ACTION:
+            self.action_space = spaces.Tuple((spaces.Discrete(3), jump, run))
+        else:
+            raise ValueError(f"action_form must be one of {(FLAT, NESTED, PER_ACTION)}, got {action_form!r}")
+        self.action_form = action_form
+        # Parses and validates every action in the env's own form (what a user's env would do by hand).
+        self._form = hybrid_action_form(self.action_space, self.action_parameter_sizes)
+        self._choice, self._target = 0, 0.0
+
+    def _observation(self) -> Any:
+        if self.tuple_observation:
+            return np.array([self._target], dtype=np.float32), self._choice
+        obs = np.zeros(4, dtype=np.float32)
+        obs[self._choice] = 1.0
+        obs[3] = self._target
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._choice = int(self.np_random.integers(3))
+        self._target = float(self.np_random.uniform(-1.0, 1.0))
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        k, x = self._form.to_flat(action)
+        t = self._target
+        if k != self._choice:
+            reward = 0.0
+        elif k == 0:
+            reward = 1.0 - abs(float(x[0]) - (1.0 + t))
+        elif k == 1:
+            reward = 1.0 - (abs(float(x[1]) - t) + abs(float(x[2]) - (10.0 - 10.0 * t)) / 10.0) / 2.0
+        else:
+            reward = 1.0
+        return self._observation(), reward, True, False, {"is_success": reward > 0.9}

@@ -1,7 +1,8 @@
 """Networks and the policy shared by the hybrid-action algorithms (TS-MP-DQN, MP-DQN, P-DQN).
 
-All parameters are handled in the scaled space ``[-1, 1]`` inside the networks; :meth:`HybridPolicy.predict`
-unscales them to the env's ``[low, high]``.
+All parameters are handled in the scaled space ``[-1, 1]`` inside the networks, as the flat vector of all K
+actions' parameters; :meth:`HybridPolicy.predict` unscales them to the env's ``[low, high]`` and writes the action
+in the env's own form (flat, nested or per-action Boxes, see :mod:`sb3_hybrid.common.spaces`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_hybrid.common.spaces import HybridActionLayout, hybrid_action_layout
+from sb3_hybrid.common.spaces import FlatHybridAction, HybridActionLayout, hybrid_action_form, hybrid_action_layout
 
 #: how the actor keeps parameters inside their bounds
 PARAMETER_BOUNDINGS = ("tanh", "inverting_gradients")
@@ -546,7 +547,7 @@ class HybridPolicy(BasePolicy):
     parameters. Epsilon-greedy exploration over k is the algorithm's job, as in SB3's DQN.
 
     :param observation_space: observation space
-    :param action_space: the hybrid action space ``Tuple((Discrete(K), Box(low, high, (P,))))``
+    :param action_space: the hybrid action space, in any of the forms of :mod:`sb3_hybrid.common.spaces`
     :param lr_schedule: learning rate schedule (the algorithm sets the actor's rate separately)
     :param net_arch: hidden layers, a list for both networks or ``dict(pi=[...], qf=[...])``
         (default: two layers of 128, as in the TS-MP-DQN paper)
@@ -594,7 +595,7 @@ class HybridPolicy(BasePolicy):
     ):
         if parameter_bounding not in PARAMETER_BOUNDINGS:
             raise ValueError(f"parameter_bounding must be one of {PARAMETER_BOUNDINGS}, got {parameter_bounding!r}")
-        layout = hybrid_action_layout(action_space, action_parameter_sizes)
+        action_form = hybrid_action_form(action_space, action_parameter_sizes)
         super().__init__(
             observation_space,
             action_space,
@@ -608,7 +609,9 @@ class HybridPolicy(BasePolicy):
         if net_arch is None:
             net_arch = [128, 128]
         actor_arch, critic_arch = get_actor_critic_arch(net_arch)
-        self.layout = layout
+        #: how the env writes its actions; predict converts the flat actions into it
+        self.action_form = action_form
+        self.layout = action_form.layout
         self.net_arch = net_arch
         self.activation_fn = activation_fn
         self.n_critics = n_critics
@@ -719,10 +722,33 @@ class HybridPolicy(BasePolicy):
         state: tuple[np.ndarray, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[tuple[int, np.ndarray] | list[tuple[int, np.ndarray]], tuple[np.ndarray, ...] | None]:
-        """Return ``(k, x)`` for one observation, or a list of per-env ``(k, x)`` for a batch (what a VecEnv steps).
+    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
+        """Return one action for one observation, or a list of per-env actions for a batch (what a VecEnv steps).
 
-        ``x`` holds the parameters of all discrete actions in the env's units ``[low, high]``.
+        Each action is in the env's form, with the parameters in the env's units ``[low, high]``: ``(k, x)`` with the
+        parameters of all discrete actions in ``x`` (flat form), ``(k, (x_0, ..., x_{K-1}))`` (nested) or
+        ``(k, x_0, ..., x_{m-1})`` (per-action Boxes).
+
+        :param observation: the input observation (one, or a batch as a VecEnv gives it)
+        :param state: unused (no recurrent policies), returned unchanged
+        :param episode_start: unused
+        :param deterministic: no smoothing noise on the parameters
+        :return: the action(s) and the (unchanged) state
+        """
+        actions, vectorized_env = self.predict_flat(observation, deterministic)
+        env_actions = [self.action_form.to_env(k, x) for k, x in actions]
+        if not vectorized_env:
+            return env_actions[0], state
+        return env_actions, state
+
+    def predict_flat(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool = False
+    ) -> tuple[list[FlatHybridAction], bool]:
+        """The flat actions ``(k, x)`` for one observation or a batch, ``x`` the parameters of all discrete actions
+        in ``[low, high]`` (float32), and whether the observation was a batch.
+
+        :param observation: the input observation (one, or a batch as a VecEnv gives it)
+        :param deterministic: no smoothing noise on the parameters
         """
         self.set_training_mode(False)
         if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
@@ -735,10 +761,7 @@ class HybridPolicy(BasePolicy):
             discrete, parameters = self(obs_tensor, deterministic)
         ks = discrete.cpu().numpy()
         xs = np.clip(self.layout.unscale(parameters.cpu().numpy()), self.layout.low, self.layout.high).astype(np.float32)
-        actions = [(int(k), x) for k, x in zip(ks, xs, strict=True)]
-        if not vectorized_env:
-            return actions[0], state
-        return actions, state
+        return [(int(k), x) for k, x in zip(ks, xs, strict=True)], vectorized_env
 
     def set_training_mode(self, mode: bool) -> None:
         # Called before every env step and every train call, alternating: Module.train's recursive walk costs more

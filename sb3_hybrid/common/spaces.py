@@ -1,19 +1,27 @@
-"""The hybrid (parameterized) action space: validation, parameter layout and scaling.
+"""The hybrid (parameterized) action space: validation, parameter layout, scaling and the env's action form.
 
-A hybrid action space is ``gymnasium.spaces.Tuple((Discrete(K), Box(low, high, (P,))))``: a discrete
-choice ``k`` among ``K`` actions plus one flat Box holding the continuous parameters of ALL ``K`` actions,
-concatenated in the order of the discrete actions. The *layout* says how many Box entries each discrete
-action owns (an action may own none).
+Inside this package a hybrid action is always *flat*: ``(k, x)`` with ``k`` a discrete choice among ``K``
+actions and ``x`` one float32 vector holding the continuous parameters of ALL ``K`` actions, concatenated in
+the order of the discrete actions. The *layout* says how many entries of ``x`` each discrete action owns (an
+action may own none).
 
-Declaring the layout: an environment sets the public attribute ``action_parameter_sizes`` (a tuple of
-``K`` non-negative ints summing to ``P``), e.g. ``(4, 4, 1)`` for three actions owning 4, 4 and 1
-parameters. The attribute is read through wrappers and VecEnvs, so the env's module never needs to import
-this package. Algorithms also accept ``action_parameter_sizes=`` directly. Without a declaration the
-layout is inferred only when it is unambiguous in the sense used here: ``P`` divisible by ``K`` gives the
-equal split ``P // K`` per action; anything else is an error asking for a declaration.
+An environment may write its action space in any of three *forms* (:class:`HybridActionForm` converts):
 
-What an environment receives per step is ``(k, x)``: ``k`` an int in ``[0, K)`` and ``x`` the float32
-array of shape ``(P,)`` holding every action's parameters; the env reads ``x[offsets[k]:offsets[k + 1]]``.
+- ``"flat"``: ``Tuple((Discrete(K), Box(low, high, (P,))))``; the env steps with ``(k, x)``, ``x`` of shape
+  ``(P,)``, and reads ``x[offsets[k]:offsets[k + 1]]``. The layout is declared by the public env attribute
+  ``action_parameter_sizes`` (a tuple of ``K`` non-negative ints summing to ``P``), e.g. ``(4, 4, 1)``; the
+  attribute is read through wrappers and VecEnvs, so the env's module never needs to import this package.
+  Algorithms also accept ``action_parameter_sizes=`` directly. Without a declaration the layout is inferred
+  only when it is unambiguous: ``P`` divisible by ``K`` gives the equal split ``P // K`` per action; anything
+  else is an error asking for a declaration.
+- ``"nested"``: ``Tuple((Discrete(K), Tuple((Box_0, ..., Box_{K-1}))))``, one Box per discrete action (the
+  form of Platform, Robot Soccer Goal and Half Field Offense); the env steps with ``(k, (x_0, ..., x_{K-1}))``.
+- ``"per_action"``: ``Tuple((Discrete(K), Box_0, ..., Box_{m-1}))`` with ``2 <= m <= K``; the env steps with
+  ``(k, x_0, ..., x_{m-1})``. Actions ``m .. K-1``, whose Box is left out, own no parameters.
+
+In the two per-action forms the layout is the Boxes' sizes (a Box of shape ``(0,)`` is a parameterless
+action), each Box keeps its own bounds and dtype, and each ``x_i`` the env receives is an array of its Box's
+shape and dtype. Every Box must be one-dimensional with finite bounds (the networks work in ``[-1, 1]``).
 """
 
 from __future__ import annotations
@@ -78,23 +86,25 @@ class HybridActionLayout:
         return self.low + 0.5 * (scaled + 1.0) * (self.high - self.low)
 
 
-def check_hybrid_structure(action_space: spaces.Space) -> tuple[spaces.Discrete, spaces.Box]:
-    """Check that ``action_space`` is ``Tuple((Discrete(K), Box(low, high, (P,))))`` with finite bounds; return its parts.
+#: the forms an env may write a hybrid action space in (see the module docstring)
+FLAT, NESTED, PER_ACTION = "flat", "nested", "per_action"
+ACTION_FORMS = (FLAT, NESTED, PER_ACTION)
 
-    :raises HybridActionSpaceError: naming what is wrong
-    """
-    if not isinstance(action_space, spaces.Tuple):
+#: a hybrid action as the algorithms handle it inside: ``(k, x)`` with the parameters of all K actions in x
+FlatHybridAction = tuple[int, np.ndarray]
+
+_FORMS_HINT = (
+    "Tuple((Discrete(K), Box(low, high, (P,)))), Tuple((Discrete(K), Tuple((Box_0, ..., Box_K-1)))) or "
+    "Tuple((Discrete(K), Box_0, ..., Box_K-1))"
+)
+
+
+def _check_discrete(discrete: spaces.Space) -> spaces.Discrete:
+    if isinstance(discrete, spaces.Tuple):
         raise HybridActionSpaceError(
-            f"A hybrid action space must be Tuple((Discrete(K), Box(low, high, (P,)))), got {action_space!r}"
+            f"Nested Tuple spaces are not supported as the first element of a hybrid action space: it must be "
+            f"Discrete(K), got {discrete!r}"
         )
-    if len(action_space.spaces) != 2:
-        raise HybridActionSpaceError(
-            f"A hybrid action space is a Tuple of exactly 2 spaces (Discrete, Box), got {len(action_space.spaces)}: "
-            f"{action_space!r}"
-        )
-    discrete, box = action_space.spaces
-    if isinstance(discrete, spaces.Tuple) or isinstance(box, spaces.Tuple):
-        raise HybridActionSpaceError(f"Nested Tuple spaces are not supported in a hybrid action space: {action_space!r}")
     if not isinstance(discrete, spaces.Discrete):
         raise HybridActionSpaceError(
             f"The first element of a hybrid action space must be Discrete(K), got {discrete!r} "
@@ -102,36 +112,191 @@ def check_hybrid_structure(action_space: spaces.Space) -> tuple[spaces.Discrete,
         )
     if int(discrete.start) != 0:
         raise HybridActionSpaceError(f"The Discrete part must start at 0, got start={discrete.start}")
-    if not isinstance(box, spaces.Box):
-        raise HybridActionSpaceError(f"The second element of a hybrid action space must be a Box, got {box!r}")
+    return discrete
+
+
+def _check_box(box: spaces.Space, name: str, floating: bool) -> spaces.Box:
+    """Check one parameter Box: 1-D, finite bounds, high > low, and (per-action Boxes) a float dtype.
+
+    :param box: the space to check (already known to be a Box)
+    :param name: how the error messages name it, e.g. "The parameter Box of action 1"
+    :param floating: whether to require a floating-point dtype (the per-action forms cast to the Box's dtype)
+    """
+    assert isinstance(box, spaces.Box)
     if len(box.shape) != 1:
-        raise HybridActionSpaceError(f"The parameter Box must be one-dimensional (P,), got shape {box.shape}")
+        raise HybridActionSpaceError(f"{name} must be one-dimensional (P,), got shape {box.shape}")
     if not (np.all(np.isfinite(box.low)) and np.all(np.isfinite(box.high))):
-        raise HybridActionSpaceError(f"The parameter Box must have finite bounds, got low={box.low}, high={box.high}")
+        raise HybridActionSpaceError(
+            f"{name} must have finite bounds (the parameters are scaled to [-1, 1]), got low={box.low}, high={box.high}"
+        )
     if np.any(box.high <= box.low):
-        raise HybridActionSpaceError(f"The parameter Box needs high > low everywhere, got low={box.low}, high={box.high}")
-    return discrete, box
+        raise HybridActionSpaceError(f"{name} needs high > low everywhere, got low={box.low}, high={box.high}")
+    if floating and not np.issubdtype(box.dtype, np.floating):
+        raise HybridActionSpaceError(f"{name} must have a floating-point dtype, got {box.dtype}")
+    return box
 
 
-def hybrid_action_layout(
-    action_space: spaces.Space, parameter_sizes: Sequence[int] | None = None
-) -> HybridActionLayout:
-    """Validate a hybrid action space and return its layout.
+def check_hybrid_structure(action_space: spaces.Space) -> tuple[spaces.Discrete, spaces.Box]:
+    """Check that ``action_space`` is the flat form ``Tuple((Discrete(K), Box(low, high, (P,))))`` with finite bounds;
+    return its parts. :func:`hybrid_action_parts` accepts all three forms.
 
     :param action_space: the space to check
-    :param parameter_sizes: the number of Box entries owned by each discrete action; ``None`` infers the
-        equal split when the Box size is divisible by the number of discrete actions
-    :return: the layout
     :raises HybridActionSpaceError: naming what is wrong
     """
-    discrete, box = check_hybrid_structure(action_space)
-    n_discrete, n_parameters = int(discrete.n), int(box.shape[0])
+    form, discrete, boxes = hybrid_action_parts(action_space)
+    if form != FLAT:
+        raise HybridActionSpaceError(
+            f"Expected the flat form Tuple((Discrete(K), Box(P))), got the {form} form {action_space!r}"
+        )
+    return discrete, boxes[0]
+
+
+def hybrid_action_parts(action_space: spaces.Space) -> tuple[str, spaces.Discrete, tuple[spaces.Box, ...]]:
+    """Check that ``action_space`` is a hybrid action space in one of the three forms; return the form, the
+    Discrete part and the parameter Boxes (one for the flat form; those written out for the per-action forms).
+
+    :param action_space: the space to check
+    :raises HybridActionSpaceError: naming what is wrong
+    """
+    if not isinstance(action_space, spaces.Tuple):
+        raise HybridActionSpaceError(f"A hybrid action space must be a Tuple, one of {_FORMS_HINT}, got {action_space!r}")
+    if len(action_space.spaces) < 2:
+        raise HybridActionSpaceError(
+            "A hybrid action space is a Tuple of a Discrete(K) followed by the parameters (at least 2 spaces), got "
+            f"{len(action_space.spaces)}: {action_space!r}"
+        )
+    discrete = _check_discrete(action_space.spaces[0])
+    n_discrete = int(discrete.n)
+    rest = action_space.spaces[1:]
+    if len(rest) == 1 and isinstance(rest[0], spaces.Tuple):
+        inner = rest[0].spaces
+        if len(inner) != n_discrete:
+            raise HybridActionSpaceError(
+                f"The inner Tuple of a nested hybrid action space must hold one Box per discrete action: Discrete("
+                f"{n_discrete}) but {len(inner)} spaces in {rest[0]!r} (use Box(low, high, (0,)) for an action "
+                "without parameters)"
+            )
+        return NESTED, discrete, tuple(_per_action_box(space, i) for i, space in enumerate(inner))
+    if len(rest) == 1:
+        if not isinstance(rest[0], spaces.Box):
+            raise HybridActionSpaceError(
+                f"The second element of a hybrid action space must be a Box or a Tuple of Boxes (one per discrete "
+                f"action), got {rest[0]!r}"
+            )
+        return FLAT, discrete, (_check_box(rest[0], "The parameter Box", floating=False),)
+    if len(rest) > n_discrete:
+        raise HybridActionSpaceError(
+            f"A per-action hybrid action space holds at most one Box per discrete action: Discrete({n_discrete}) but "
+            f"{len(rest)} Boxes in {action_space!r}"
+        )
+    return PER_ACTION, discrete, tuple(_per_action_box(space, i) for i, space in enumerate(rest))
+
+
+def _per_action_box(space: spaces.Space, index: int) -> spaces.Box:
+    if isinstance(space, spaces.Tuple):
+        raise HybridActionSpaceError(
+            f"Nested Tuple spaces are not supported as the parameters of action {index}: each action's parameters "
+            f"are one Box, got {space!r}"
+        )
+    if not isinstance(space, spaces.Box):
+        raise HybridActionSpaceError(f"The parameters of action {index} must be a Box, got {space!r}")
+    return _check_box(space, f"The parameter Box of action {index}", floating=True)
+
+
+@dataclass(frozen=True, eq=False)
+class HybridActionForm:
+    """How an env writes its hybrid actions, and the conversion between that form and the flat ``(k, x)`` used inside.
+
+    Built by :func:`hybrid_action_form`; the algorithms keep one (``model.action_form``), their policy too.
+
+    :param form: ``"flat"``, ``"nested"`` or ``"per_action"`` (see the module docstring)
+    :param layout: the flat layout: sizes and bounds of every action's parameters, concatenated
+    :param boxes: the per-action Boxes as the env declares them (``()`` for the flat form)
+    """
+
+    form: str
+    layout: HybridActionLayout
+    boxes: tuple[spaces.Box, ...] = ()
+
+    def to_env(self, k: int, x: np.ndarray) -> Any:
+        """Write one flat action in the env's form.
+
+        :param k: the discrete action
+        :param x: the parameters of all actions, float32 of shape (P,), within the layout's bounds
+        :return: ``(k, x)`` (flat), ``(k, (x_0, ..., x_{K-1}))`` (nested) or ``(k, x_0, ..., x_{m-1})`` (per_action),
+            each ``x_i`` an array of its Box's shape and dtype, within that Box's own bounds
+        """
+        if self.form == FLAT:
+            return int(k), x
+        # Clipped again in the Box's own dtype: a float64 bound rounded to float32 may lie just outside it.
+        parts = tuple(
+            np.clip(x[self.layout.parameter_slice(i)].astype(box.dtype), box.low, box.high) for i, box in enumerate(self.boxes)
+        )
+        return (int(k), parts) if self.form == NESTED else (int(k), *parts)
+
+    def to_flat(self, action: Any) -> FlatHybridAction:
+        """Validate one action written in the env's form and return it flat, as ``(int, float32 array of shape (P,))``.
+
+        :param action: the action in the env's form
+        :raises HybridActionSpaceError: for a wrong structure, a k out of range, a wrong shape or NaN parameters
+        """
+        if self.form == FLAT:
+            return check_hybrid_action(action, self.layout)
+        n_parts = len(self.boxes)
+        if self.form == NESTED:
+            if not isinstance(action, (tuple, list)) or len(action) != 2 or not isinstance(action[1], (tuple, list)):
+                raise HybridActionSpaceError(f"A nested hybrid action is (k, (x_0, ..., x_{n_parts - 1})), got {action!r}")
+            k, parts = action[0], tuple(action[1])
+            if len(parts) != n_parts:
+                raise HybridActionSpaceError(f"A nested hybrid action holds {n_parts} parameter arrays, got {len(parts)}")
+        else:
+            if not isinstance(action, (tuple, list)) or len(action) != 1 + n_parts:
+                raise HybridActionSpaceError(f"A per-action hybrid action is (k, x_0, ..., x_{n_parts - 1}), got {action!r}")
+            k, parts = action[0], tuple(action[1:])
+        arrays = []
+        for i, (part, box) in enumerate(zip(parts, self.boxes, strict=True)):
+            array = np.asarray(part, dtype=np.float32)
+            if array.shape != box.shape:
+                raise HybridActionSpaceError(f"The parameters of action {i} must have shape {box.shape}, got {array.shape}")
+            arrays.append(array)
+        x = np.concatenate(arrays) if arrays else np.zeros(0, dtype=np.float32)
+        return check_hybrid_action((k, x), self.layout)
+
+
+def hybrid_action_form(action_space: spaces.Space, parameter_sizes: Sequence[int] | None = None) -> HybridActionForm:
+    """Validate a hybrid action space in any of the three forms and return its form, with the flat layout.
+
+    :param action_space: the space to check
+    :param parameter_sizes: the number of parameters owned by each discrete action. Flat form: ``None`` infers
+        the equal split when the Box size is divisible by the number of discrete actions. Per-action forms: the
+        Boxes give it; a value given here must agree with them
+    :return: the form
+    :raises HybridActionSpaceError: naming what is wrong
+    """
+    form, discrete, boxes = hybrid_action_parts(action_space)
+    n_discrete = int(discrete.n)
+    if form == FLAT:
+        return HybridActionForm(FLAT, _flat_layout(n_discrete, boxes[0], parameter_sizes))
+    sizes = tuple(int(box.shape[0]) for box in boxes) + (0,) * (n_discrete - len(boxes))
+    if parameter_sizes is not None and tuple(int(s) for s in parameter_sizes) != sizes:
+        raise HybridActionSpaceError(
+            f"`{LAYOUT_ATTRIBUTE}`={tuple(parameter_sizes)} disagrees with the sizes {sizes} of the per-action Boxes of "
+            f"{action_space!r}"
+        )
+    low = np.concatenate([box.low.astype(np.float32) for box in boxes])
+    high = np.concatenate([box.high.astype(np.float32) for box in boxes])
+    return HybridActionForm(form, HybridActionLayout(n_discrete=n_discrete, parameter_sizes=sizes, low=low, high=high), boxes)
+
+
+def _flat_layout(n_discrete: int, box: spaces.Box, parameter_sizes: Sequence[int] | None) -> HybridActionLayout:
+    n_parameters = int(box.shape[0])
     if parameter_sizes is None:
         if n_parameters % n_discrete != 0:
             raise HybridActionSpaceError(
                 f"Cannot infer which of the {n_parameters} parameters belong to which of the {n_discrete} discrete "
                 f"actions: declare the layout with the env attribute `{LAYOUT_ATTRIBUTE}` (one size per discrete "
-                f"action) or pass `{LAYOUT_ATTRIBUTE}=` to the algorithm"
+                f"action), pass `{LAYOUT_ATTRIBUTE}=` to the algorithm, or write the action space with one Box per "
+                "action, Tuple((Discrete(K), Tuple((Box_0, ..., Box_K-1))))"
             )
         sizes = (n_parameters // n_discrete,) * n_discrete
     else:
@@ -152,6 +317,17 @@ def hybrid_action_layout(
         low=box.low.astype(np.float32),
         high=box.high.astype(np.float32),
     )
+
+
+def hybrid_action_layout(action_space: spaces.Space, parameter_sizes: Sequence[int] | None = None) -> HybridActionLayout:
+    """Validate a hybrid action space (any of the three forms) and return its flat layout.
+
+    :param action_space: the space to check
+    :param parameter_sizes: the number of parameters owned by each discrete action; see :func:`hybrid_action_form`
+    :return: the layout
+    :raises HybridActionSpaceError: naming what is wrong
+    """
+    return hybrid_action_form(action_space, parameter_sizes).layout
 
 
 def declared_parameter_sizes(env: Any) -> tuple[int, ...] | None:
@@ -177,8 +353,8 @@ def declared_parameter_sizes(env: Any) -> tuple[int, ...] | None:
     return None if value is None else tuple(int(s) for s in value)
 
 
-def check_hybrid_action(action: Any, layout: HybridActionLayout) -> tuple[int, np.ndarray]:
-    """Validate one ``(k, x)`` action and return it as ``(int, float32 array)``.
+def check_hybrid_action(action: Any, layout: HybridActionLayout) -> FlatHybridAction:
+    """Validate one flat ``(k, x)`` action and return it as ``(int, float32 array)``.
 
     :param action: the action, a pair ``(k, x)``
     :param layout: the layout of the space the action should belong to

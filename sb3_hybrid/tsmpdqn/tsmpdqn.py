@@ -28,17 +28,20 @@ from sb3_hybrid.common.buffers import (
 from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor, upgrade_critic_optimizer_state
 from sb3_hybrid.common.spaces import (
     LAYOUT_ATTRIBUTE,
+    FlatHybridAction,
+    HybridActionForm,
     HybridActionLayout,
     HybridActionSpaceError,
     declared_parameter_sizes,
-    hybrid_action_layout,
+    hybrid_action_form,
 )
 from sb3_hybrid.common.utils import soft_update
 from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
 
 SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
 
-HybridAction = tuple[int, np.ndarray]
+#: an action inside the algorithm: ``(k, x)`` with the parameters of all K actions in x (see ``action_form``)
+HybridAction = FlatHybridAction
 
 #: algorithm arguments that configure the policy; they must not also be given in ``policy_kwargs``
 _POLICY_ARGUMENTS = ("n_critics", "multi_pass", "parameter_bounding", "noise_clip", "action_parameter_sizes")
@@ -60,9 +63,11 @@ class TSMPDQN(OffPolicyAlgorithm):
     parameters. Parameters are smoothed in the scaled space [-1, 1], where the paper's sigma = 0.2 and
     c = e^-2 are read.
 
-    The action space must be ``Tuple((Discrete(K), Box(low, high, (P,))))``; see
-    :mod:`sb3_hybrid.common.spaces` for how an env declares which parameters belong to which action.
-    ``predict`` returns ``(k, x)`` for one observation and a list of per-env ``(k, x)`` for a batch.
+    The action space is ``Tuple((Discrete(K), Box(low, high, (P,))))`` with a declared layout,
+    ``Tuple((Discrete(K), Tuple((Box_0, ..., Box_{K-1}))))`` or ``Tuple((Discrete(K), Box_0, ..., Box_{K-1}))``;
+    see :mod:`sb3_hybrid.common.spaces`. Inside, every form is the flat ``(k, x)``; ``model.action_form``
+    converts, and ``predict`` returns actions in the env's own form: one for one observation, a list of
+    per-env actions for a batch.
 
     :param policy: the policy model to use (``"MlpPolicy"``, ``"MultiInputPolicy"``, or a class)
     :param env: the environment to learn from (if registered in Gymnasium, can be str; ``None`` when loading)
@@ -132,6 +137,7 @@ class TSMPDQN(OffPolicyAlgorithm):
     critic: HybridCritic
     critic_target: HybridCritic
     layout: HybridActionLayout
+    action_form: HybridActionForm
 
     def __init__(
         self,
@@ -236,14 +242,14 @@ class TSMPDQN(OffPolicyAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
-    def _resolve_layout(self) -> HybridActionLayout:
+    def _resolve_action_form(self) -> HybridActionForm:
         declared = declared_parameter_sizes(self.env)
         sizes = self.action_parameter_sizes
         if sizes is not None and declared is not None and tuple(sizes) != declared:
             raise HybridActionSpaceError(
                 f"`{LAYOUT_ATTRIBUTE}`={tuple(sizes)} was passed but the env declares {LAYOUT_ATTRIBUTE}={declared}"
             )
-        return hybrid_action_layout(self.action_space, sizes if sizes is not None else declared)
+        return hybrid_action_form(self.action_space, sizes if sizes is not None else declared)
 
     def _policy_construction_kwargs(self) -> dict[str, Any]:
         own = {name: getattr(self, name) for name in _POLICY_ARGUMENTS}
@@ -256,7 +262,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         self._setup_lr_schedule()
         self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
         self.set_random_seed(self.seed)
-        self.layout = self._resolve_layout()
+        # Rebuilt from the saved action space on load, so a model loaded without an env acts in the env's form.
+        self.action_form = self._resolve_action_form()
+        self.layout = self.action_form.layout
         self.action_parameter_sizes = self.layout.parameter_sizes
 
         # SB3 sizes its buffers from the action space, which a Tuple does not have: use the hybrid versions.
@@ -352,8 +360,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.logger.record("rollout/policy_noise", self.policy_noise)
 
     def _random_action(self) -> HybridAction:
-        k, x = self.action_space.sample()
-        return int(k), np.asarray(x, dtype=np.float32)
+        # Drawn from the env's own space (seeded with the model; each per-action Box within its bounds), then flat.
+        return self.action_form.to_flat(self.action_space.sample())
 
     def _explore(self, action: HybridAction) -> HybridAction:
         if np.random.rand() >= self.exploration_rate:
@@ -362,14 +370,25 @@ class TSMPDQN(OffPolicyAlgorithm):
             return self._random_action()
         return int(np.random.randint(self.layout.n_discrete)), action[1]
 
+    def _predict_flat(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool
+    ) -> tuple[list[HybridAction], bool]:
+        """The policy's flat actions, epsilon-greedy over k unless deterministic, and whether it was a batch."""
+        actions, vectorized_env = self.policy.predict_flat(observation, deterministic)
+        if deterministic or self.exploration_rate <= 0:
+            return actions, vectorized_env
+        return [self._explore(a) for a in actions], vectorized_env
+
     def predict(  # type: ignore[override]
         self,
         observation: np.ndarray | dict[str, np.ndarray],
         state: tuple[np.ndarray, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[HybridAction | list[HybridAction], tuple[np.ndarray, ...] | None]:
-        """Get ``(k, x)`` for one observation, or a list of per-env ``(k, x)`` for a batch of observations.
+    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
+        """Get one action for one observation, or a list of per-env actions for a batch of observations, each in
+        the env's form: ``(k, x)`` for a flat action space, ``(k, (x_0, ..., x_{K-1}))`` for a nested one,
+        ``(k, x_0, ..., x_{m-1})`` for per-action Boxes.
 
         Not deterministic: parameters smoothed with the current sigma, then epsilon-greedy over k per env.
 
@@ -379,24 +398,22 @@ class TSMPDQN(OffPolicyAlgorithm):
         :param deterministic: greedy k at the actor's parameters, without noise
         :return: the action(s) and the (unchanged) state
         """
-        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if deterministic or self.exploration_rate <= 0:
-            return actions, state
-        if isinstance(actions, list):
-            return [self._explore(a) for a in actions], state
-        return self._explore(actions), state
+        actions, vectorized_env = self._predict_flat(observation, deterministic)
+        env_actions = [self.action_form.to_env(k, x) for k, x in actions]
+        return (env_actions if vectorized_env else env_actions[0]), state
 
     def _sample_action(  # type: ignore[override]
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
-    ) -> tuple[list[HybridAction], np.ndarray]:
+    ) -> tuple[list[Any], np.ndarray]:
         if self.num_timesteps < learning_starts:
             actions = [self._random_action() for _ in range(n_envs)]
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
-            actions, _ = self.predict(self._last_obs, deterministic=False)  # type: ignore[assignment]
+            actions, _ = self._predict_flat(self._last_obs, deterministic=False)  # type: ignore[arg-type]
         discrete = np.array([k for k, _ in actions])
         scaled = np.clip(self.layout.scale(np.stack([x for _, x in actions])), -1.0, 1.0)
-        return actions, encode_buffer_actions(discrete, scaled)
+        # The env steps with its own form; the buffer keeps the flat row.
+        return [self.action_form.to_env(k, x) for k, x in actions], encode_buffer_actions(discrete, scaled)
 
     def _actor_loss(self, observations: Any) -> tuple[th.Tensor, th.Tensor]:
         """A loss whose gradient w.r.t. the actor's weights is that of the paper's ``-mean_b sum_k Q_1(s, k, x_k(s))``,
