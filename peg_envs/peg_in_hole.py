@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -18,10 +19,14 @@ from peg_envs.primitives import (
     make_primitive,
     validate_action,
 )
+from peg_envs.robots.base import Robot, ToolState
 from peg_envs.task import HolePose, PegTask, StepOutcome, check_number, check_vector
 
 ROUND_HOLE_SIZE = 25.36e-3  # m, the paper's round hole
 ROUND_CLEARANCE = 0.1e-3  # m: below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
+#: default ``render_every`` (control periods per frame) and the robot's default control period (s)
+RENDER_EVERY = 5
+_CONTROL_PERIOD = 0.03
 
 
 class PegInHoleEnv(gym.Env):
@@ -99,12 +104,38 @@ class PegInHoleEnv(gym.Env):
     :param max_tilt: tilt from vertical that triggers a safety stop (rad)
     :param robot_kwargs: further keywords of :class:`~peg_envs.robots.mujoco_robot.MujocoRobot` (timestep,
         control_period, stiffness, friction, solref, force_noise, filter_cutoff, ...)
-    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
+    :param render_mode: ``None``, ``"rgb_array"`` (:meth:`render` draws the current state), ``"rgb_array_list"``
+        (:meth:`render` returns the frames taken during the primitives since the last call) or ``"human"`` (a
+        MuJoCo viewer, synced at every frame time); see **Rendering**
+    :param render_every: robot control periods between two frames taken while a primitive runs (control periods,
+        30 ms each by default: 150 ms of robot time per frame); ``metadata["render_fps"]`` is
+        ``1 / (render_every * control_period)``, 6.67 frames per s at the defaults, so a video plays in robot time
+    :param frame_per_step: ``render_mode="rgb_array"`` only: hand out a primitive's frames one per step, for video
+        recorders that take one frame per step (see **Rendering**); default ``False``
     :param width: width of rendered frames (px)
     :param height: height of rendered frames (px)
+
+    **Rendering** (camera ``"side"``; the renderer is created at the first frame). With ``"rgb_array_list"``,
+    ``"human"``, or ``"rgb_array"`` plus ``frame_per_step``, a frame is taken at reset and then every
+    ``render_every`` control periods of robot time, counted from the reset and including the settling after each
+    stop (a stop settles 4 periods in one physics call: frames due inside it show its end), so an episode of
+    ``T`` robot seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames.
+    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``rl_zoo3 record_video``) call :meth:`render`
+    once per step and keep one array per call, so they can only get every frame if each frame is a step:
+    ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its
+    first frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
+    ``info["frame_replay"] = True``; the following steps ignore their action and return the next frames the same
+    way, and the one that returns the last frame returns the primitive's real observation, reward, termination and
+    info. Episodes and rewards are unchanged; only the step count grows (one per frame). A step whose primitive
+    took no frame (a zero-velocity primitive) still renders one, the current state. Rendering does not touch the
+    physics: trajectories are bit-identical with and without it.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+    metadata = {
+        "render_modes": ["rgb_array", "rgb_array_list", "human"],
+        # the defaults' rate; each env sets its own from render_every and its robot's control period
+        "render_fps": 1.0 / (RENDER_EVERY * _CONTROL_PERIOD),
+    }
     #: Box entries owned by each discrete action, in order (the hybrid layout sb3_hybrid reads)
     action_parameter_sizes: tuple[int, ...] = ACTION_PARAMETER_SIZES
 
@@ -138,6 +169,8 @@ class PegInHoleEnv(gym.Env):
         max_tilt: float = math.radians(20.0),
         robot_kwargs: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        render_every: int = RENDER_EVERY,
+        frame_per_step: bool = False,
         width: int = 320,
         height: int = 240,
     ) -> None:
@@ -145,6 +178,14 @@ class PegInHoleEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if max_primitives < 1:
             raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
+        if isinstance(render_every, bool) or not isinstance(render_every, int) or render_every < 1:
+            raise ValueError(f"render_every must be a whole number of control periods >= 1, got {render_every!r}")
+        if frame_per_step and render_mode != "rgb_array":
+            raise ValueError(f"frame_per_step needs render_mode='rgb_array', got {render_mode!r}")
+        if frame_per_step and type(self).step is not PegInHoleEnv.step:
+            # the replay lives in PegInHoleEnv.step; e.g. the velocity env gets one frame per step from
+            # render_every = its control_periods instead
+            raise ValueError(f"frame_per_step is not supported by {type(self).__name__}, which steps on its own")
         # A NaN or negative physical constant must fail here, naming itself, not as a strange episode later.
         check_vector("hole_position", hole_position, 3)
         check_number("hole_yaw", hole_yaw)
@@ -173,15 +214,27 @@ class PegInHoleEnv(gym.Env):
         from peg_envs.robots.mujoco_robot import MujocoRobot  # mujoco is imported only when an env is built
 
         self.robot = MujocoRobot(self.peg_shape, hole_depth=hole_depth, peg_length=peg_length, **(robot_kwargs or {}))
-        self.controller = PrimitiveController(self.robot, self.task.workspace(self.nominal_hole), safety_force,
+        self.render_every = render_every
+        self.frame_per_step = frame_per_step
+        # an instance attribute: the frame rate follows this env's render_every and control period
+        self.metadata = {**self.metadata, "render_fps": 1.0 / (render_every * self.robot.control_period)}
+        # frames are taken during primitives only when a render mode uses them; the tap passes every call on
+        self._tapped = render_mode in ("rgb_array_list", "human") or frame_per_step
+        controlled: Robot = _FrameTap(self.robot, self._take_due_frames) if self._tapped else self.robot
+        self.controller = PrimitiveController(controlled, self.task.workspace(self.nominal_hole), safety_force,
                                               safety_torque)
         self.observation_space = self.task.observation_space()
         self.action_space = hybrid_action_space()
         self.true_hole = self.nominal_hole
         self._n_primitives = 0
         self._needs_reset = True
-        self._renderer = None
-        self._viewer = None
+        self._renderer: Any = None
+        self._viewer: Any = None
+        self._frames: list[np.ndarray] = []  # taken and not yet handed out
+        self._next_frame = 0  # control period (counted on the robot clock) at which the next frame is due
+        self._shown: np.ndarray | None = None  # frame_per_step: the frame of the current step
+        self._last_obs = np.zeros(self.observation_space.shape, dtype=np.float32)
+        self._held_result: tuple | None = None  # frame_per_step: the primitive's step, returned with its last frame
 
     # --- Gymnasium API -----------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -196,37 +249,50 @@ class PegInHoleEnv(gym.Env):
         self._n_primitives = 0
         self._needs_reset = False
         info = self._info(StepOutcome(), None, "none")
+        obs = self.task.observation(state, self.nominal_hole)
+        self._frames, self._shown, self._held_result, self._last_obs = [], None, None, obs
+        if self._tapped:
+            self._next_frame = self._period_now()
+            self._take_due_frames()  # the frame of the start
+            if self.frame_per_step:
+                self._shown = self._frames.pop()
         if self.render_mode == "human":
             self.render()
-        return self.task.observation(state, self.nominal_hole), info
+        return obs, info
 
     def step(self, action):
         """Run one primitive: a hybrid action ``(k, x)``, or a ready-made :class:`~peg_envs.primitives.Primitive`
-        (how :class:`peg_envs.wrappers.DiscretePrimitives` passes parameters the Box excludes, e.g. f_lim = inf)."""
+        (how :class:`peg_envs.wrappers.DiscretePrimitives` passes parameters the Box excludes, e.g. f_lim = inf).
+
+        With ``frame_per_step``, a step that replays a frame of the last primitive ignores ``action`` (see the
+        class docstring, **Rendering**)."""
+        if self._held_result is not None:
+            return self._replay_step()
         self._check_running()
         if isinstance(action, Primitive):
             primitive = action
         else:
             k, params = validate_action(action)
             primitive = make_primitive(k, params, self.primitive_config)
-        return self._conclude_step(self.controller.run(primitive), primitive.kind.name.lower())
+        result = self._conclude_step(self.controller.run(primitive), primitive.kind.name.lower())
+        if not self.frame_per_step:
+            return result
+        self._held_result, self._shown = result, None
+        return self._replay_step()
 
     def render(self):
+        """``"rgb_array"``: a frame (height, width, 3) of the current state, or with ``frame_per_step`` the
+        frame of this step; ``"rgb_array_list"``: the frames taken since the last call (then forgotten);
+        ``"human"``: syncs the viewer."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        import mujoco
-
         if self.render_mode == "rgb_array":
-            if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.robot.model, self.height, self.width)
-            self._renderer.update_scene(self.robot.data, camera="side")
-            return self._renderer.render()
-        if self._viewer is None:
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.robot.model, self.robot.data)
-        self._viewer.sync()
+            return self._shown if self._shown is not None else self._draw()
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        self._sync_viewer()
         return None
 
     def close(self) -> None:
@@ -239,6 +305,53 @@ class PegInHoleEnv(gym.Env):
         self.robot.close()
 
     # --- helpers -----------------------------------------------------------------------------------------------
+    def _draw(self) -> np.ndarray:
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.robot.model, self.height, self.width)
+        self._renderer.update_scene(self.robot.data, camera="side")
+        return self._renderer.render()
+
+    def _sync_viewer(self) -> None:
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.robot.model, self.robot.data)
+        self._viewer.sync()
+
+    def _period_now(self) -> int:
+        # whole control periods on the robot clock: rounding absorbs the float sum of the physics steps
+        return round(self.robot.read_state().time / self.robot.control_period)
+
+    def _take_due_frames(self) -> None:
+        """Take the frames due by now on the robot clock (called after every robot call that advances it)."""
+        now = self._period_now()
+        if now < self._next_frame:
+            return
+        due = (now - self._next_frame) // self.render_every + 1
+        self._next_frame += due * self.render_every
+        if self.render_mode == "human":
+            self._sync_viewer()
+            return
+        frame = self._draw()
+        # several frames fall due at once only inside a stop's settling (one physics call): they show its end
+        self._frames.extend([frame] * due)
+
+    def _replay_step(self):
+        """frame_per_step: show the next frame of the held primitive; its real step comes with the last one."""
+        assert self._held_result is not None
+        if self._frames:
+            self._shown = self._frames.pop(0)
+        elif self._shown is None:  # the primitive took no frame: show the state it left
+            self._shown = self._draw()
+        if self._frames:
+            # a copy: users keep what a step returns (Gymnasium's checker warns about shared observations)
+            return self._last_obs.copy(), 0.0, False, False, {"frame_replay": True, "is_success": False}
+        result, self._held_result = self._held_result, None
+        self._last_obs = result[0]
+        return result
+
     def _check_running(self) -> None:
         if self._needs_reset:
             raise RuntimeError("call reset() before step(): the episode has ended")
@@ -261,6 +374,41 @@ class PegInHoleEnv(gym.Env):
             "true_hole_pose": self.true_hole.as_array(),
             "unstable": outcome.fault,
         }
+
+
+class _FrameTap(Robot):
+    """The env's robot as its controller sees it while frames are taken: every call is passed on unchanged, and
+    after each one that advances the robot clock, ``on_advance`` takes the frames due (so frames are taken during
+    a primitive without changing the controller or the robot)."""
+
+    def __init__(self, robot: Robot, on_advance: Callable[[], None]) -> None:
+        self._robot = robot
+        self._on_advance = on_advance
+        self.control_period = robot.control_period
+
+    def read_state(self) -> ToolState:
+        return self._robot.read_state()
+
+    def command_twist(self, twist: np.ndarray) -> ToolState:
+        state = self._robot.command_twist(twist)
+        self._on_advance()
+        return state
+
+    def stop(self) -> ToolState:
+        state = self._robot.stop()
+        self._on_advance()
+        return state
+
+    def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
+        state = self._robot.move_to(position, quaternion)
+        self._on_advance()
+        return state
+
+    def close(self) -> None:
+        self._robot.close()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._robot, name)  # optional, duck-typed methods such as tare()
 
 
 def _resolve_shape(shape: str | PegShape, hole_size: float | None, clearance: float | None) -> PegShape:
