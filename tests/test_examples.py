@@ -17,6 +17,11 @@ REPO = Path(__file__).resolve().parent.parent
 # (script under examples/, arguments, strings the output must contain)
 EXAMPLES = [
     ("transfer.py", ["--quick"], ["direct transfer to PegTriangle-v0", "fine-tuning on PegPentagon-v0", "PegPentagon-v0  "]),
+    ("train_peg_square.py", ["--quick"], ["trained 300 primitives", "PegSquare-v0: deterministic success", "/3"]),
+    ("custom_env.py", ["--quick"], ["HybridPoint-v0 after 300 steps: success rate", "first action from"]),
+    ("custom_env_zoo.py", ["--quick"], ["rl_zoo3 train --algo tsmpdqn --env HybridPoint-v0", "Mean reward"]),
+    ("sim_to_real.py", ["--quick"], ["safety limits on) at 127.0.0.1:", "episode 0 (seed 0)", "PegReal-v0 on the twin: "]),
+    ("record_video.py", ["--quick"], ["frames at 1.67 fps (robot time)", ".mp4"]),
 ]
 
 
