@@ -11,9 +11,10 @@ video plays at the robot's speed. Two ways to get the frames:
 * ``render_mode="rgb_array_list"``: ``env.render()`` returns every frame taken since the last call; here they
   are written as a GIF with imageio (played ``--speedup`` times faster than the robot).
 
-The same from RL Zoo, for a model trained with ``rl_zoo3 train`` (frames per step through ``--env-kwargs``)::
+The same from RL Zoo, for a model trained with ``rl_zoo3 train`` (frames per step through ``--env-kwargs``; RL Zoo
+2.9's ``rl_zoo3`` command has no ``record_video``, its module does; ``-n`` counts frames)::
 
-    MUJOCO_GL=egl rl_zoo3 record_video --algo tsmpdqn --env PegSquare-v0 -f logs -n 300 \\
+    MUJOCO_GL=egl python -m rl_zoo3.record_video --algo tsmpdqn --env PegSquare-v0 -f logs -n 300 \\
         --env-kwargs frame_per_step:True render_every:5
 
 Rendering is offscreen; this script sets ``MUJOCO_GL=egl`` unless you chose a backend yourself.

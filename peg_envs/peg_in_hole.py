@@ -120,7 +120,7 @@ class PegInHoleEnv(gym.Env):
     ``render_every`` control periods of robot time, counted from the reset and including the settling after each
     stop (a stop settles 4 periods in one physics call: frames due inside it show its end), so an episode of
     ``T`` robot seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames.
-    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``rl_zoo3 record_video``) call :meth:`render`
+    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``python -m rl_zoo3.record_video``) call :meth:`render`
     once per step and keep one array per call, so they can only get every frame if each frame is a step:
     ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its
     first frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
