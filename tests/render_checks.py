@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -144,3 +146,22 @@ def test_drawn_walls_have_no_coplanar_faces_and_the_contact_walls_are_hidden():
         outers = [np.hypot(*model.geom_pos[i][:2]) + model.geom_size[i][0] for i in visuals]
         assert len(set(np.round(tops, 9))) == len(tops) and len(set(np.round(outers, 9))) == len(outers)
         assert min(tops) > 1e-5 and max(tops) <= 0.5e-3 + 1e-9  # above the contact tops (z = 0), below a pixel
+
+
+def test_rl_zoo_record_video_with_frame_per_step(tmp_path):
+    """RL Zoo's record_video (SB3's VecVideoRecorder) on a tiny zoo-trained model: an mp4 of -n frames in robot time."""
+    imageio = pytest.importorskip("imageio.v2")
+    from zoo_cli import TINY, run_zoo, subprocess_env
+
+    run_zoo("train", "--algo", "tsmpdqn", "--env", "PegSquare-v0", "-f", "logs", *TINY, cwd=tmp_path)
+    # RL Zoo 2.9's rl_zoo3 command has no record_video sub-command; the module does it
+    result = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.record_video", "--algo", "tsmpdqn", "--env", "PegSquare-v0", "-f", "logs",
+         "-n", "40", "-o", "videos", "--env-kwargs", "frame_per_step:True", f"render_every:{N}", "width:64",
+         "height:48"],
+        cwd=tmp_path, env={**subprocess_env(), "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    (video,) = (tmp_path / "videos").glob("*.mp4")
+    reader = imageio.get_reader(video)
+    assert abs(reader.count_frames() - 40) <= 1  # one frame per step: VecVideoRecorder stops after -n
+    assert reader.get_meta_data()["fps"] == pytest.approx(1.0 / (N * 0.03), rel=0.02)
