@@ -16,9 +16,10 @@ from pathlib import Path
 NEEDS_TORCH = {"torch", "stable_baselines3", "sb3_contrib", "sb3_hybrid", "rl_zoo3", "zoo_cli", "tensorboard"}
 NEEDS_TORCH |= {"optuna", "psycopg", "postgres_server", "hatchling"}  # not installed there either
 
-#: modules that need torch without importing it: they run the examples or the paper-table benchmark (both
-#: train) in subprocesses
-EXCLUDED = {"test_examples.py", "test_paper_table.py"}
+#: modules that need torch without importing it, in subprocesses: the examples and the paper-table benchmark
+#: (both train); test_rendering runs tests/render_checks.py in a pytest of its own, which loads tests/conftest.py
+#: (torch) and trains with RL Zoo
+EXCLUDED = {"test_examples.py", "test_paper_table.py", "test_rendering.py"}
 
 
 def imported(node: ast.AST) -> set[str]:
