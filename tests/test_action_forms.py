@@ -42,7 +42,9 @@ LEARNING = [(TSMPDQN, 600, 0.8), (MPDQN, 600, 0.8), (PDQN, 600, 0.8)]
 def test_each_algorithm_learns_the_per_action_forms(algo, timesteps, threshold, form, seed):
     model = algo("MlpPolicy", HybridFormBanditEnv(form), seed=seed, exploration_fraction=0.5, **FAST)
     model.learn(timesteps)
-    mean_return, _ = evaluate_policy(model, Monitor(HybridFormBanditEnv(form)), n_eval_episodes=50, deterministic=True)
+    eval_env = Monitor(HybridFormBanditEnv(form))
+    eval_env.reset(seed=10_000 + seed)  # seeded: an unseeded env would draw other episodes in every run
+    mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=50, deterministic=True)
     assert mean_return >= threshold
 
 
@@ -55,6 +57,7 @@ def test_a_tuple_observation_flattened_by_gymnasium_trains(seed):
     model = TSMPDQN("MlpPolicy", env, seed=seed, exploration_fraction=0.5, **FAST)
     model.learn(600)
     eval_env = Monitor(gym.wrappers.FlattenObservation(HybridFormBanditEnv("nested", tuple_observation=True)))
+    eval_env.reset(seed=10_000 + seed)
     mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=50, deterministic=True)
     assert mean_return >= 0.8
 

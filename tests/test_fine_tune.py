@@ -308,7 +308,9 @@ class StepsToReturn(BaseCallback):
 def test_fine_tuning_learns_the_tighter_task_faster_than_scratch(seed):
     source = TSMPDQN("MlpPolicy", HybridReachEnv(**SOURCE), seed=seed, **LEARNING)
     source.learn(1000)
-    source_return, _ = evaluate_policy(source, Monitor(HybridReachEnv(**SOURCE)), n_eval_episodes=30, deterministic=True)
+    source_eval = Monitor(HybridReachEnv(**SOURCE))
+    source_eval.reset(seed=12345)  # seeded: an unseeded env would draw other episodes in every run
+    source_return, _ = evaluate_policy(source, source_eval, n_eval_episodes=30, deterministic=True)
     assert source_return >= TARGET_RETURN  # else the comparison says nothing
 
     scratch = StepsToReturn(TARGET)

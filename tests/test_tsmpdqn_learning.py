@@ -38,5 +38,7 @@ def test_reaches_a_fraction_of_the_optimal_return(algo, env_cls, timesteps, frac
     exploration = 0.5 if env_cls is HybridBanditEnv else 0.3
     model = algo("MlpPolicy", env_cls(), seed=seed, exploration_fraction=exploration, **FAST)
     model.learn(timesteps)
-    mean_return, _ = evaluate_policy(model, Monitor(env_cls()), n_eval_episodes=50, deterministic=True)
+    eval_env = Monitor(env_cls())
+    eval_env.reset(seed=10_000 + seed)  # seeded: an unseeded env would draw other episodes in every run
+    mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=50, deterministic=True)
     assert mean_return >= fraction * env_cls.optimal_return
