@@ -131,8 +131,9 @@ class PrimitiveController:
         start = robot.read_state()
         if speed == 0.0:
             return PrimitiveResult("no_motion", 0.0, 0.0, 0, start)
-        if non_finite_fields(start):  # nothing sensible can be measured from a NaN start: do not move
-            return PrimitiveResult("fault", 0.0, 0.0, 0, robot.stop(), f"{NON_FINITE}: {non_finite_fields(start)}")
+        bad_fields = non_finite_fields(start)
+        if bad_fields:  # nothing sensible can be measured from a NaN start: do not move
+            return PrimitiveResult("fault", 0.0, 0.0, 0, robot.stop(), f"{NON_FINITE}: {bad_fields}")
         ux, uy, uz = (motion / speed).tolist()
         # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
         limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim

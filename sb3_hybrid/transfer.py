@@ -35,7 +35,6 @@ import gymnasium as gym
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
-from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_hybrid.common.spaces import LAYOUT_ATTRIBUTE, declared_parameter_sizes
@@ -248,9 +247,7 @@ def fine_tune(
         model.replay_buffer = _fresh_replay_buffer(model)
     if reset_actor:
         reinitialise_actor(model)
-    model.exploration_schedule = LinearSchedule(
-        model.exploration_initial_eps, model.exploration_final_eps, model.exploration_fraction
-    )
+    model._build_exploration_schedule()
     # The boundary in the model's current count; learn() moves it if the count restarts at 0.
     model.critics_frozen = actor_steps > 0
     model._critics_unfreeze_at = model.num_timesteps + actor_steps if actor_steps > 0 else None

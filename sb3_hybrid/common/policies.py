@@ -483,10 +483,6 @@ class HybridCritic(BaseModel):
         """Q-values of every Q-network, stacked: (n_critics, B, K)."""
         return self.qf(self._features(obs), parameters)
 
-    def forward_taken(self, obs: PyTorchObs, parameters: th.Tensor, discrete: th.Tensor) -> th.Tensor:
-        """Q-values of the taken discrete actions from every Q-network, (n_critics, B, 1): what the Q regression needs."""
-        return self.qf.forward_taken(self._features(obs), parameters, discrete)
-
     def q1_forward(self, obs: PyTorchObs, parameters: th.Tensor) -> th.Tensor:
         """Q-values (B, K) of the first Q-network only (acting, actor loss); no gradient to the features."""
         with th.no_grad():

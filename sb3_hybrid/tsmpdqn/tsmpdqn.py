@@ -308,10 +308,14 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.policy = self.policy.to(self.device)
         self._convert_train_freq()
         self._create_aliases()
+        self._build_exploration_schedule()
+        self.policy.parameter_noise_std = self.policy_noise
+
+    def _build_exploration_schedule(self) -> None:
+        """Epsilon over the progress of a learn() call, from the current ``exploration_*`` attributes."""
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
-        self.policy.parameter_noise_std = self.policy_noise
 
     def _target_update_tensors(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
         """The (source, target) tensors that a soft update averages: the critics' only while they are not frozen."""
