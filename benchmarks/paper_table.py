@@ -265,14 +265,15 @@ class ZooSetup:
     manager: Any
 
 
-def zoo_setup(spec: Method, horizon: int, settings: Settings) -> ZooSetup:
+def zoo_setup(spec: Method, horizon: int, settings: Settings, overrides: dict[str, Any] | None = None) -> ZooSetup:
     """Read ``hyperparams/<algo>.yml`` for the square env through RL Zoo's own preprocessing.
 
     RL Zoo's ``ExperimentManager`` reads and converts the entry (eval of ``policy_kwargs``, ``monitor_kwargs``
     and ``normalize`` strings, schedules, wrappers, callbacks, ``n_envs``, ``frame_stack``) exactly as
     ``rl_zoo3 train`` would; we only stop before it builds envs, and build them ourselves so that the same
     pipeline can wrap the triangle and pentagon for direct transfer. Only ``n_timesteps`` is replaced (by the
-    budget) and ``env_kwargs`` gets the horizon.
+    budget) and ``env_kwargs`` gets the horizon; ``overrides`` replaces entries of the file as RL Zoo's
+    ``-params`` does (benchmarks/baseline_pilots.py uses it; the table passes none).
     """
     _register_zoo()
     from rl_zoo3.exp_manager import ExperimentManager
@@ -286,7 +287,8 @@ def zoo_setup(spec: Method, horizon: int, settings: Settings) -> ZooSetup:
     env_id = spec.env_id("square")
     with tempfile.TemporaryDirectory(prefix="paper_table_zoo_") as tmp:
         manager = ExperimentManager(argparse.Namespace(), spec.zoo_algo, env_id, tmp, config=str(config),
-                                    n_timesteps=settings.steps(spec, settings.budget), eval_freq=-1, verbose=0)
+                                    n_timesteps=settings.steps(spec, settings.budget), eval_freq=-1, verbose=0,
+                                    hyperparams=overrides)
         hyperparams, saved = manager.read_hyperparameters()
         hyperparams, env_wrapper, callbacks, vec_env_wrapper = manager._preprocess_hyperparams(hyperparams)
     env_kwargs = dict(manager.env_kwargs)
@@ -353,11 +355,12 @@ def _sync_normalization(source: Any, target: Any) -> None:
     sync_envs_normalization(source, target)
 
 
-def _curve_callback(model_spec: Method, cell: Cell, settings: Settings, setup: ZooSetup, rows: list[dict[str, Any]]) -> Any:
+def _curve_callback(model_spec: Method, cell: Cell, settings: Settings, setup: ZooSetup, rows: list[dict[str, Any]],
+                    seeds: Sequence[int] | None = None) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     interval = settings.steps(model_spec, settings.curve_interval)
-    seeds = range(CURVE_SEED_BASE, CURVE_SEED_BASE + settings.curve_episodes)
+    seeds = range(CURVE_SEED_BASE, CURVE_SEED_BASE + settings.curve_episodes) if seeds is None else seeds
 
     class LearningCurve(BaseCallback):
         """Deterministic success on the fixed curve seeds at step 0 and every `interval` env steps; also sums

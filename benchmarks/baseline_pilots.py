@@ -1,0 +1,181 @@
+"""Pilot runs of the table's baselines with changed hyperparameters, on tuning seeds only (issue 16).
+
+    python benchmarks/baseline_pilots.py --method discrete --variants shipped lr_1e-4 --seeds 100 101 --jobs 2
+    python benchmarks/baseline_pilots.py --report          # the summary table of everything run so far
+    python benchmarks/baseline_pilots.py --list            # the variants and what each one changes
+
+Each run trains one method on the square with the table's budget and pipeline (``benchmarks/paper_table.py``:
+the shipped hyperparams file read through RL Zoo, the variant's entries replacing the file's as ``-params``
+would, the same horizon and budget), logs the deterministic success on 20 seeded episodes every 2,500
+primitives, and ends with 100 seeded trials. Seeds 0-4 train the table and are refused here, and the
+evaluation episodes use their own seeds (PILOT_CURVE_SEED_BASE, PILOT_EVAL_SEED_BASE), disjoint from the
+table's curve and trial seeds, so nothing chosen here is chosen on the table's evaluation.
+
+Results go to ``results/baselines/pilot_curves.csv`` and ``results/baselines/pilots.csv`` (one row per run);
+a run whose row exists is skipped, so the command resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import contextlib
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import paper_table as table
+
+RESULTS = table.REPO / "results" / "baselines"
+PILOT_CURVE_SEED_BASE = 30_000
+PILOT_EVAL_SEED_BASE = 40_000
+
+#: what each variant replaces in the method's shipped hyperparams entry (empty: the file as it ships)
+VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
+    "discrete": {
+        "shipped": {},
+        # Adam's steps are the same size whatever the loss scale; a smaller rate slows the drift of Q that
+        # the shipped run's collapse after reaching 100% suggests
+        "lr_1e-4": {"learning_rate": 1e-4},
+        # the goal reward 1e3 maps to 1: the Huber loss of SB3's DQN works on errors of order 1 again
+        "scaled": {"env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        # a target network held for 500 gradient steps instead of tracking the online one at tau 0.01
+        "hard_target": {"tau": 1.0, "target_update_interval": 500},
+        "scaled_lr_1e-4": {"learning_rate": 1e-4, "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        "scaled_hard_target": {"tau": 1.0, "target_update_interval": 500,
+                               "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+    },
+    "continuous": {
+        "shipped": {},
+        "scaled": {"env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+    },
+}
+
+RUN_COLUMNS = ("method", "variant", "seed", "horizon", "trials", "success_rate", "mean_steps", "train_steps",
+               "best_curve_success", "final_curve_success", "wall_s", "overrides")
+CURVE_COLUMNS = ("method", "variant", "seed", "train_steps", "primitive_equivalent", "success_rate")
+
+
+def _run_key(row: dict[str, str]) -> tuple[str, ...]:
+    return (row["method"], row["variant"], row["seed"])
+
+
+def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, horizon: int) -> dict[str, Any]:
+    """Train one pilot and evaluate it; returns its run row (and writes its rows to the CSVs)."""
+    table._set_one_thread()
+    spec = table.METHODS[method]
+    overrides = VARIANTS[method][variant]
+    setup = table.zoo_setup(spec, horizon, settings, overrides=dict(overrides) or None)
+    cell = table.Cell(method, horizon, seed)
+    curve: list[dict[str, Any]] = []
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f"pilot_{method}_{variant}_{seed}_") as work:
+        env = table.make_venv(setup, spec.env_id("square"), setup.n_envs, seed, evaluation=False, monitor_dir=work)
+        hyperparams = setup.manager._preprocess_action_noise(dict(setup.hyperparams), setup.saved_hyperparams, env)
+        model = setup.algo_class(env=env, seed=seed, verbose=0, device="cpu", **hyperparams)
+        curve_seeds = range(PILOT_CURVE_SEED_BASE, PILOT_CURVE_SEED_BASE + settings.curve_episodes)
+        model.learn(settings.steps(spec, settings.budget),
+                    callback=[table._curve_callback(spec, cell, settings, setup, curve, seeds=curve_seeds), *setup.callbacks])
+        venv = table.make_venv(setup, spec.env_id("square"), 1, None, evaluation=True)
+        if setup.normalize:
+            table._sync_normalization(model.get_env(), venv)
+        rate, mean_len = table.run_trials(model, venv, range(PILOT_EVAL_SEED_BASE, PILOT_EVAL_SEED_BASE + settings.trials))
+        venv.close()
+        env.close()
+    rates = [float(r["success_rate"]) for r in curve]
+    row = {"method": method, "variant": variant, "seed": seed, "horizon": horizon, "trials": settings.trials,
+           "success_rate": f"{rate:.4f}", "mean_steps": "" if mean_len is None else f"{mean_len:.2f}",
+           "train_steps": model.num_timesteps, "best_curve_success": f"{max(rates):.4f}",
+           "final_curve_success": f"{rates[-1]:.4f}", "wall_s": f"{time.perf_counter() - start:.1f}",
+           "overrides": repr(overrides)}
+    curve_rows = [{"method": method, "variant": variant, "seed": seed, "train_steps": r["train_primitives"],
+                   "primitive_equivalent": r["primitive_equivalent"], "success_rate": r["success_rate"]} for r in curve]
+    with table.results_lock(settings):
+        table.replace_rows(settings.results_dir / "pilot_curves.csv", CURVE_COLUMNS, curve_rows,
+                           lambda r: (r["method"], r["variant"], r["seed"]))
+        table.replace_rows(settings.results_dir / "pilots.csv", RUN_COLUMNS, [row], _run_key)
+    return row
+
+
+def _worker(method: str, variant: str, seed: int, settings: table.Settings, horizon: int) -> str:
+    log = settings.results_dir / "logs" / f"{method}_{variant}_seed{seed}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as handle, contextlib.redirect_stdout(handle), contextlib.redirect_stderr(handle):
+        row = run_pilot(method, variant, seed, settings, horizon)
+    return (f"{method} {variant} seed {seed}: {float(row['success_rate']):.0%} on {row['trials']} trials "
+            f"(curve best {float(row['best_curve_success']):.0%}, last {float(row['final_curve_success']):.0%}), "
+            f"{float(row['wall_s']):.0f} s")
+
+
+def report(results: Path = RESULTS) -> str:
+    rows = table.read_csv(results / "pilots.csv")
+    curves = table.read_csv(results / "pilot_curves.csv")
+    lines = ["| method | variant | seeds | final success (100 trials), per seed | mean | curve (mean of seeds, every 2,500) |",
+             "|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for row in rows:
+        groups.setdefault((row["method"], row["variant"]), []).append(row)
+    for (method, variant), group in groups.items():
+        group.sort(key=lambda r: int(r["seed"]))
+        finals = [float(r["success_rate"]) for r in group]
+        by_step: dict[int, list[float]] = {}
+        for r in curves:
+            if r["method"] == method and r["variant"] == variant:
+                by_step.setdefault(int(r["train_steps"]), []).append(float(r["success_rate"]))
+        curve = " ".join(f"{100 * np.mean(v):.0f}" for _, v in sorted(by_step.items()))
+        lines.append(f"| {method} | {variant} | {', '.join(r['seed'] for r in group)} | "
+                     f"{', '.join(f'{100 * f:.0f}%' for f in finals)} | {100 * np.mean(finals):.1f}% | {curve} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    parser.add_argument("--method", choices=sorted(VARIANTS), default="discrete")
+    parser.add_argument("--variants", nargs="+", default=["shipped"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101])
+    parser.add_argument("--horizon", type=int, default=table.TRANSFER_HORIZON)
+    parser.add_argument("--budget", type=int, default=30_000, help="primitives (robot time for continuous), default 30,000")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--results-dir", type=Path, default=RESULTS, help="default: results/baselines")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--report", action="store_true")
+    mode.add_argument("--list", action="store_true")
+    args = parser.parse_args(argv)
+    if args.list:
+        for method, variants in VARIANTS.items():
+            for name, overrides in variants.items():
+                print(f"{method:11s} {name:20s} {overrides or '(the shipped file)'}")
+        return 0
+    if args.report:
+        print(report(args.results_dir))
+        return 0
+    unknown = [v for v in args.variants if v not in VARIANTS[args.method]]
+    if unknown:
+        parser.error(f"unknown variant(s) {unknown} of {args.method}; known: {sorted(VARIANTS[args.method])}")
+    reserved = sorted(set(args.seeds) & set(table.SEEDS))
+    if reserved:
+        parser.error(f"seeds {reserved} train the paper table; pilots tune on other seeds (e.g. 100 and up)")
+    settings = table.Settings(args.results_dir, args.budget, 100, 2_500, 20, 0, 0)
+    done = {_run_key(r) for r in table.read_csv(args.results_dir / "pilots.csv")}
+    todo = [(args.method, v, s) for v in args.variants for s in args.seeds if (args.method, v, str(s)) not in done]
+    print(f"{len(todo)} pilot runs to do ({len(done)} done before)", flush=True)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        futures = {pool.submit(_worker, m, v, s, settings, args.horizon): (m, v, s) for m, v, s in todo}
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                print(future.result(), flush=True)
+            except Exception as error:  # one failed pilot must not stop the others
+                print(f"{futures[future]}: failed: {type(error).__name__}: {error}", flush=True)
+    print(report(args.results_dir))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
