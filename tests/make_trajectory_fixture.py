@@ -1,0 +1,84 @@
+"""Record seeded trajectories of every registered peg id, the fixture ``tests/test_trajectory_fixture.py`` replays.
+
+Run from the repository root, only when a change of the envs' behaviour is intended::
+
+    python tests/make_trajectory_fixture.py
+
+Each id runs :data:`SEEDS` episodes of at most :data:`STEPS` steps of seeded random actions (the action space
+seeded with the episode's seed); an episode that ends earlier stops there. ``PegReal-v0`` runs on the in-process
+digital twin with :func:`~peg_envs.real.configure_twin`, as ``tests/test_real_env.py`` does, so no server is needed.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import peg_envs
+
+FIXTURE = Path(__file__).parent / "fixtures" / "peg_trajectories.npz"
+SEEDS = (3, 11)
+STEPS = 30
+REAL_ID = "PegReal-v0"
+ENV_IDS = (*peg_envs.SIM_ENV_IDS, *peg_envs.DISCRETE_ENV_IDS, *peg_envs.VELOCITY_ENV_IDS, REAL_ID)
+#: per-step float entries of ``info`` recorded besides observation and reward
+INFO_FLOATS = ("travel", "duration")
+
+
+def make_env(env_id: str) -> gym.Env:
+    if env_id == REAL_ID:
+        from peg_envs.real import configure_twin
+        from peg_envs.robots.twin import make_twin
+
+        return gym.make(env_id, robot=make_twin("square"), reset_hook=configure_twin)
+    return gym.make(env_id)
+
+
+def record(env_id: str) -> dict[str, np.ndarray]:
+    """The arrays of one id: per seed ``obs`` (steps + 1, 18), ``reward``, ``terminated``, ``truncated``,
+    ``exit_reason``, ``is_success`` and the :data:`INFO_FLOATS` (steps,), keyed ``"<id>/<seed>/<name>"``."""
+    env = make_env(env_id)
+    out: dict[str, np.ndarray] = {}
+    try:
+        for seed in SEEDS:
+            obs, info = env.reset(seed=seed)
+            env.action_space.seed(seed)
+            rows: dict[str, list[Any]] = {"obs": [obs], "reward": [], "terminated": [], "truncated": [],
+                                          "exit_reason": [info["exit_reason"]], "is_success": []}
+            rows.update({name: [] for name in INFO_FLOATS})
+            for _ in range(STEPS):
+                obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+                rows["obs"].append(obs)
+                rows["reward"].append(float(reward))
+                rows["terminated"].append(bool(terminated))
+                rows["truncated"].append(bool(truncated))
+                rows["exit_reason"].append(info["exit_reason"])
+                rows["is_success"].append(bool(info["is_success"]))
+                for name in INFO_FLOATS:
+                    rows[name].append(float(info[name]))
+                if terminated or truncated:
+                    break
+            for name, values in rows.items():
+                out[f"{env_id}/{seed}/{name}"] = np.asarray(values, dtype=np.float32 if name == "obs" else None)
+    finally:
+        env.close()
+    return out
+
+
+def main() -> int:
+    arrays: dict[str, np.ndarray] = {}
+    for env_id in ENV_IDS:
+        arrays.update(record(env_id))
+        print(env_id, [len(arrays[f"{env_id}/{seed}/reward"]) for seed in SEEDS], "steps")
+    FIXTURE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(FIXTURE, **arrays)
+    print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size} bytes)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
