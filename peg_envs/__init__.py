@@ -2,8 +2,8 @@
 
 Importing this package registers the Gymnasium ids below; it imports neither mujoco nor any RL library.
 Per task ``Peg<Task>-v0`` (the hybrid primitives), ``Peg<Task>Discrete-v0`` (the discrete-primitive
-baseline) and ``Peg<Task>Velocity-v0`` (the continuous velocity-control baseline), see
-:mod:`peg_envs.wrappers`.
+baseline, :mod:`peg_envs.wrappers`) and ``Peg<Task>Velocity-v0`` (the continuous velocity-control baseline,
+:mod:`peg_envs.velocity`).
 """
 
 from typing import Any
@@ -12,7 +12,7 @@ from gymnasium.envs.registration import register
 
 _SIM = "peg_envs.peg_in_hole:PegInHoleEnv"
 _DISCRETE = "peg_envs.wrappers:make_discrete_env"
-_VELOCITY = "peg_envs.wrappers:PegVelocityEnv"
+_VELOCITY = "peg_envs.velocity:PegVelocityEnv"
 
 _TASKS: dict[str, dict[str, Any]] = {
     "Square": {"shape": "square"},

@@ -32,7 +32,9 @@ from peg_envs.primitives import Primitive
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_angle, quat_conj, quat_mul
 
-EXIT_REASONS = ("force", "travel", "timeout", "safety", "fault", "no_motion", "held")
+#: default external force (N) and torque (N m) that stop any primitive, far above the 5 N f_lim bound
+SAFETY_FORCE = 30.0
+SAFETY_TORQUE = 3.0
 #: how the detail of a ``"fault"`` exit on a NaN or infinite reading from the robot begins
 NON_FINITE = "non-finite reading from the robot"
 _STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
@@ -86,7 +88,7 @@ class Workspace:
 class PrimitiveResult:
     """What happened when a primitive ran.
 
-    :param exit_reason: one of :data:`EXIT_REASONS`
+    :param exit_reason: one of the exit reasons of the module docstring
     :param travel: distance (m) or angle (rad) moved from the start, measured at the exit
     :param duration: robot time the primitive took (s)
     :param steps: number of control periods
@@ -113,8 +115,8 @@ class PrimitiveController:
     :param travel_tolerance: fraction of the travel limit short of it that counts as reaching it
     """
 
-    def __init__(self, robot: Robot, workspace: Workspace | None = None, safety_force: float = 30.0,
-                 safety_torque: float = 3.0, approach_periods: float = 2.0, travel_tolerance: float = 1e-3) -> None:
+    def __init__(self, robot: Robot, workspace: Workspace | None = None, safety_force: float = SAFETY_FORCE,
+                 safety_torque: float = SAFETY_TORQUE, approach_periods: float = 2.0, travel_tolerance: float = 1e-3) -> None:
         self.robot = robot
         self.workspace = workspace
         self.safety_force = safety_force

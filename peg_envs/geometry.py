@@ -77,6 +77,29 @@ SQUARE = PegShape("square", 4, 51.42e-3, 1.40e-3)
 TRIANGLE = PegShape("triangle", 3, 54.50e-3, 1.62e-3)
 PENTAGON = PegShape("pentagon", 5, 57.81e-3, 1.29e-3)
 SHAPES: dict[str, PegShape] = {s.name: s for s in (SQUARE, TRIANGLE, PENTAGON)}
+#: the paper's round hole (diameter, m)
+ROUND_HOLE_SIZE = 25.36e-3
+#: clearance of the round peg (m): below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
+ROUND_CLEARANCE = 0.1e-3
+#: depth of every hole (m), also the task's goal depth
+HOLE_DEPTH = 0.02
+#: length of every peg (m)
+PEG_LENGTH = 0.05
+
+
+def resolve_shape(shape: str | PegShape, hole_size: float | None = None, clearance: float | None = None) -> PegShape:
+    """The :class:`PegShape` of a name ("square", "triangle", "pentagon", "round") or of a given shape, with
+    ``hole_size`` and ``clearance`` (m) replaced where given (``None``: the paper's)."""
+    if isinstance(shape, PegShape):
+        base = shape
+    elif shape == "round":
+        base = PegShape("round", 0, ROUND_HOLE_SIZE, ROUND_CLEARANCE)
+    elif shape in SHAPES:
+        base = SHAPES[shape]
+    else:
+        raise ValueError(f"unknown shape {shape!r}; choose from {[*SHAPES, 'round']} or pass a PegShape")
+    return PegShape(base.name, base.sides, hole_size if hole_size is not None else base.hole_size,
+                    clearance if clearance is not None else base.clearance)
 
 
 def _fmt(values) -> str:

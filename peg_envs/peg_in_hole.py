@@ -1,143 +1,49 @@
-"""The simulated peg-in-hole env, driven by the paper's insertion primitives."""
+"""The simulated peg-in-hole envs: :class:`PegSimEnv`, the simulated cell under any action interface, and
+:class:`PegInHoleEnv`, the paper's env driven by its insertion primitives (ids ``Peg<Task>-v0``)."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from peg_envs.controller import PrimitiveController, PrimitiveResult
-from peg_envs.geometry import SHAPES, PegShape
-from peg_envs.primitives import (
-    ACTION_PARAMETER_SIZES,
-    Primitive,
-    PrimitiveConfig,
-    hybrid_action_space,
-    make_primitive,
-    validate_action,
-)
+from peg_envs.actions import PrimitiveActions
+from peg_envs.checks import check_number
+from peg_envs.controller import PrimitiveResult
+from peg_envs.env_base import MAX_PRIMITIVES, PegEnvBase
+from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, ROUND_CLEARANCE, ROUND_HOLE_SIZE, PegShape, resolve_shape
+from peg_envs.primitives import PrimitiveConfig
 from peg_envs.robots.base import Robot, ToolState
-from peg_envs.task import HolePose, PegTask, StepOutcome, check_number, check_vector
+from peg_envs.robots.mujoco_robot import CONTROL_PERIOD, MujocoRobot, make_sim_robot
+from peg_envs.task import EpisodeStart, PegTask, StepOutcome
 
-ROUND_HOLE_SIZE = 25.36e-3  # m, the paper's round hole
-ROUND_CLEARANCE = 0.1e-3  # m: below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
-#: default ``render_every`` (control periods per frame) and the robot's default control period (s)
+__all__ = ["RENDER_EVERY", "ROUND_CLEARANCE", "ROUND_HOLE_SIZE", "PegInHoleEnv", "PegSimEnv"]
+
+#: default ``render_every`` (control periods per frame)
 RENDER_EVERY = 5
-_CONTROL_PERIOD = 0.03
 
 
-class PegInHoleEnv(gym.Env):
-    """Insert a peg into a hole whose pose is known only up to noise, with the paper's insertion primitives.
+class PegSimEnv(PegEnvBase):
+    """The simulated cell: a :class:`~peg_envs.robots.mujoco_robot.MujocoRobot` from
+    :func:`~peg_envs.robots.mujoco_robot.make_sim_robot`, a true hole pose drawn about the nominal one at every
+    reset, and rendering. An action interface of :mod:`peg_envs.actions` completes it: :class:`PegInHoleEnv`
+    (primitives) and :class:`~peg_envs.velocity.PegVelocityEnv` (velocity control).
 
-    A peg hangs from a simulated robot (:class:`~peg_envs.robots.mujoco_robot.MujocoRobot`: a Cartesian
-    impedance and a wrist F/T sensor). Each ``step`` runs one primitive to its exit through
-    :class:`~peg_envs.controller.PrimitiveController`, the same code that drives a real robot.
-
-    **Action space** ``Tuple(Discrete(3), Box(9))``: ``(k, x)`` with ``k`` = 0 translation, 1 rotation,
-    2 insertion, and ``x`` (float32, shape (9,)) the parameters of *all* three primitives concatenated; the
-    env reads only the slice of ``k``. :attr:`action_parameter_sizes` = (4, 4, 1) declares the layout.
-
-    ======  ===========  =======================================================  ===================
-    x       primitive    meaning                                                  bounds
-    ======  ===========  =======================================================  ===================
-    0:3     translation  velocity (vx, vy, vz) in units of ``v_max`` (0.5 cm/s)   [-1, 1], norm capped at 1
-    3       translation  f_lim (N)                                                [0, 5]
-    4:7     rotation     angular velocity (roll, pitch, yaw) in units of ``w_max``  [-1, 1], norm capped at 1
-    7       rotation     f_lim (N), on the torque about the axis over 25 mm        [0, 5]
-    8       insertion    f_lim (N); velocity (0, 0, -v_max)                       [0, 5]
-    ======  ===========  =======================================================  ===================
-
-    Bad input: a ``k`` outside {0, 1, 2}, parameters of the wrong shape, or NaN / infinite parameters raise
-    ``ValueError``; finite parameters outside the Box are clipped to it (the convention for continuous
-    actions). A primitive exits on force (``|<v_d, F_ext>| / |v_d| > f_lim``), on travel (25 mm, 4 deg),
-    on a time-out, or on a safety stop (force over ``safety_force``, leaving the workspace).
-
-    **Observation** ``Box(18)``, float32, in the *nominal* hole frame: tip position (cm), orientation as a
-    rotation vector (deg), linear (cm/s) and angular (deg/s) velocity, external force (N) and torque about
-    the tip (N cm); see :mod:`peg_envs.task`.
-
-    **Reward** ``10 ** (3 - d)``, ``d`` the distance in cm from the tip to the goal (the true hole's axis at
-    its bottom): about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. On the
-    successful step it is multiplied by ``1 +`` the primitives left in the budget (``success_reward_to_go``):
-    the episode ends there, and without that credit hovering short of the goal would pay more than inserting.
-
-    **Termination** on success (the tip within ``success_tolerance`` of the hole bottom and within
-    ``success_radius`` of its axis), on a safety stop, or when the simulation goes unstable (NaN state,
-    deep penetration; ``info["unstable"]``). **Truncation** after ``max_primitives`` primitives.
-
-    **Info**: ``is_success``, ``exit_reason`` (force / travel / timeout / safety / fault / no_motion),
-    ``primitive`` (its name), ``travel`` (m, or rad for a rotation), ``duration`` (s of robot time),
-    ``true_hole_pose`` (x, y, z in m, yaw in rad), ``unstable``, ``safety_stop``, ``detail``,
-    ``n_primitives``.
-
-    **Reset**: the true hole is the nominal plus N(0, (2 mm, 2 mm, 0.5 deg)) on x, y, yaw; the tip starts
-    30 mm above the nominal hole, x and y uniform in [-30, 30] mm, yaw uniform in [-10, 10] deg.
-
-    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
-    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size
-    :param clearance: hole size minus peg size (m); ``None``: the paper's (round: 0.1 mm, see the docs)
-    :param max_primitives: primitives per episode before truncation (the paper's H is 10 or 20)
-    :param hole_position: nominal position of the hole's top-surface centre (m)
-    :param hole_yaw: nominal yaw of the hole (rad)
-    :param hole_depth: depth of the hole, also the goal depth (m)
-    :param peg_length: length of the peg (m)
-    :param hole_noise_std: std of the true hole pose about the nominal on x, y, yaw (m, m, rad)
-    :param start_height: tip height above the nominal hole at reset (m)
-    :param start_xy_range: half-width of the uniform reset range of x and y (m)
-    :param start_yaw_range: half-width of the uniform reset range of yaw (rad)
-    :param success_tolerance: success height tolerance above the hole bottom (m)
-    :param success_radius: success distance tolerance from the hole axis (m)
-    :param success_reward_to_go: on success, the last reward counts the goal reward for every primitive left
-        (see :class:`~peg_envs.task.PegTask`); ``False`` gives the paper's reward alone
-    :param v_max: translation speed at parameter norm 1 (m/s)
-    :param w_max: rotation speed at parameter norm 1 (rad/s)
-    :param translation_limit: travel limit of translation and insertion (m)
-    :param rotation_limit: travel limit of rotation (rad)
-    :param primitive_timeout: time-out of each primitive (s of robot time)
-    :param rotation_lever_arm: lever arm that turns the rotation's torque into a force for f_lim (m)
-    :param safety_force: external force that stops any primitive and ends the episode (N)
-    :param safety_torque: external torque that stops any primitive and ends the episode (N m)
-    :param workspace_half_width: half-width in x and y of the workspace around the nominal hole (m)
-    :param max_tilt: tilt from vertical that triggers a safety stop (rad)
-    :param robot_kwargs: further keywords of :class:`~peg_envs.robots.mujoco_robot.MujocoRobot` (timestep,
-        control_period, stiffness, friction, solref, force_noise, filter_cutoff, ...)
-    :param render_mode: ``None``, ``"rgb_array"`` (:meth:`render` draws the current state), ``"rgb_array_list"``
-        (:meth:`render` returns the frames taken during the primitives since the last call) or ``"human"`` (a
-        MuJoCo viewer, synced at every frame time); see **Rendering**
-    :param render_every: robot control periods between two frames taken while a primitive runs (control periods,
-        30 ms each by default: 150 ms of robot time per frame); ``metadata["render_fps"]`` is
-        ``1 / (render_every * control_period)``, 6.67 frames per s at the defaults, so a video plays in robot time
-    :param frame_per_step: ``render_mode="rgb_array"`` only: hand out a primitive's frames one per step, for video
-        recorders that take one frame per step (see **Rendering**); default ``False``
-    :param width: width of rendered frames (px)
-    :param height: height of rendered frames (px)
-
-    **Rendering** (camera ``"side"``; the renderer is created at the first frame). With ``"rgb_array_list"``,
-    ``"human"``, or ``"rgb_array"`` plus ``frame_per_step``, a frame is taken at reset and then every
-    ``render_every`` control periods of robot time, counted from the reset and including the settling after each
-    stop (a stop settles 4 periods in one physics call: frames due inside it show its end), so an episode of
-    ``T`` robot seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames.
-    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``python -m rl_zoo3.record_video``) call :meth:`render`
-    once per step and keep one array per call, so they can only get every frame if each frame is a step:
-    ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its
-    first frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
-    ``info["frame_replay"] = True``; the following steps ignore their action and return the next frames the same
-    way, and the one that returns the last frame returns the primitive's real observation, reward, termination and
-    info. Episodes and rewards are unchanged; only the step count grows (one per frame). A step whose primitive
-    took no frame (a zero-velocity primitive) still renders one, the current state. Rendering does not touch the
-    physics: trajectories are bit-identical with and without it.
+    The keywords are those of :class:`PegInHoleEnv` (listed there with units and defaults); each default is the
+    field of :class:`~peg_envs.task.PegTask` or :class:`~peg_envs.primitives.PrimitiveConfig` it sets.
     """
 
     metadata = {
         "render_modes": ["rgb_array", "rgb_array_list", "human"],
         # the defaults' rate; each env sets its own from render_every and its robot's control period
-        "render_fps": 1.0 / (RENDER_EVERY * _CONTROL_PERIOD),
+        "render_fps": 1.0 / (RENDER_EVERY * CONTROL_PERIOD),
     }
-    #: Box entries owned by each discrete action, in order (the hybrid layout sb3_hybrid reads)
-    action_parameter_sizes: tuple[int, ...] = ACTION_PARAMETER_SIZES
+    robot: MujocoRobot
+    #: whether a step is one primitive, whose frames ``frame_per_step`` can hand out one per step (set by the
+    #: action interface)
+    _frames_per_primitive: bool
 
     def __init__(
         self,
@@ -145,28 +51,28 @@ class PegInHoleEnv(gym.Env):
         *,
         hole_size: float | None = None,
         clearance: float | None = None,
-        max_primitives: int = 20,
+        max_primitives: int = MAX_PRIMITIVES,
         hole_position: tuple[float, float, float] = (0.0, 0.0, 0.0),
         hole_yaw: float = 0.0,
-        hole_depth: float = 0.02,
-        peg_length: float = 0.05,
-        hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5)),
-        start_height: float = 0.03,
-        start_xy_range: float = 0.03,
-        start_yaw_range: float = math.radians(10.0),
-        success_tolerance: float = 0.002,
-        success_radius: float = 0.003,
-        success_reward_to_go: bool = True,
-        v_max: float = 0.005,
-        w_max: float = 0.1,
-        translation_limit: float = 0.025,
-        rotation_limit: float = math.radians(4.0),
-        primitive_timeout: float = 10.0,
-        rotation_lever_arm: float = 0.025,
-        safety_force: float = 30.0,
-        safety_torque: float = 3.0,
-        workspace_half_width: float = 0.06,
-        max_tilt: float = math.radians(20.0),
+        hole_depth: float = HOLE_DEPTH,
+        peg_length: float = PEG_LENGTH,
+        hole_noise_std: tuple[float, float, float] = PegTask.hole_noise_std,
+        start_height: float = PegTask.start_height,
+        start_xy_range: float = PegTask.start_xy_range,
+        start_yaw_range: float = PegTask.start_yaw_range,
+        success_tolerance: float = PegTask.success_tolerance,
+        success_radius: float = PegTask.success_radius,
+        success_reward_to_go: bool = PegTask.success_reward_to_go,
+        v_max: float = PrimitiveConfig.v_max,
+        w_max: float = PrimitiveConfig.w_max,
+        translation_limit: float = PrimitiveConfig.translation_limit,
+        rotation_limit: float = PrimitiveConfig.rotation_limit,
+        primitive_timeout: float = PrimitiveConfig.timeout,
+        rotation_lever_arm: float = PrimitiveConfig.rotation_lever_arm,
+        safety_force: float = PegTask.safety_force,
+        safety_torque: float = PegTask.safety_torque,
+        workspace_half_width: float = PegTask.workspace_half_width,
+        max_tilt: float = PegTask.max_tilt,
         robot_kwargs: dict[str, Any] | None = None,
         render_mode: str | None = None,
         render_every: int = RENDER_EVERY,
@@ -176,58 +82,45 @@ class PegInHoleEnv(gym.Env):
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if max_primitives < 1:
-            raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
         if isinstance(render_every, bool) or not isinstance(render_every, int) or render_every < 1:
             raise ValueError(f"render_every must be a whole number of control periods >= 1, got {render_every!r}")
         if frame_per_step and render_mode != "rgb_array":
             raise ValueError(f"frame_per_step needs render_mode='rgb_array', got {render_mode!r}")
-        if frame_per_step and type(self).step is not PegInHoleEnv.step:
-            # the replay lives in PegInHoleEnv.step; e.g. the velocity env gets one frame per step from
-            # render_every = its control_periods instead
-            raise ValueError(f"frame_per_step is not supported by {type(self).__name__}, which steps on its own")
-        # A NaN or negative physical constant must fail here, naming itself, not as a strange episode later.
-        check_vector("hole_position", hole_position, 3)
-        check_number("hole_yaw", hole_yaw)
-        for name, value in (("hole_depth", hole_depth), ("peg_length", peg_length), ("v_max", v_max), ("w_max", w_max),
-                            ("translation_limit", translation_limit), ("rotation_limit", rotation_limit),
-                            ("primitive_timeout", primitive_timeout), ("rotation_lever_arm", rotation_lever_arm),
-                            ("safety_force", safety_force), ("safety_torque", safety_torque)):
+        if frame_per_step and not self._frames_per_primitive:
+            raise ValueError(f"frame_per_step is not supported by {type(self).__name__}, whose steps are not primitives "
+                             "(render_every = its control_periods gives one frame per step)")
+        # The keywords named differently in the objects they set are checked here, under their own names.
+        for name, value in (("hole_depth", hole_depth), ("peg_length", peg_length), ("primitive_timeout", primitive_timeout)):
             check_number(name, value, low=0.0, low_open=True)
-        self.peg_shape = _resolve_shape(shape, hole_size, clearance)
-        self.max_primitives = max_primitives
-        self._max_steps = max_primitives  # steps before truncation; an env with finer steps sets its own
-        self.render_mode = render_mode
-        self.width, self.height = width, height
-        self.nominal_hole = HolePose(np.asarray(hole_position, dtype=np.float64), float(hole_yaw))
         noise_x, noise_y, noise_yaw = (float(v) for v in hole_noise_std)
-        self.task = PegTask(
+        task = PegTask(
             hole_noise_std=(noise_x, noise_y, noise_yaw), start_height=start_height, start_xy_range=start_xy_range,
             start_yaw_range=start_yaw_range, goal_depth=hole_depth, success_tolerance=success_tolerance,
-            success_radius=success_radius, success_reward_to_go=success_reward_to_go,
-            workspace_half_width=workspace_half_width, max_tilt=max_tilt,
+            success_radius=success_radius,
+            success_reward_to_go=success_reward_to_go, workspace_half_width=workspace_half_width, max_tilt=max_tilt,
+            safety_force=safety_force, safety_torque=safety_torque,
         )
-        self.primitive_config = PrimitiveConfig(
+        primitive_config = PrimitiveConfig(
             v_max=v_max, w_max=w_max, translation_limit=translation_limit, rotation_limit=rotation_limit,
             timeout=primitive_timeout, rotation_lever_arm=rotation_lever_arm,
         )
-        from peg_envs.robots.mujoco_robot import MujocoRobot  # mujoco is imported only when an env is built
-
-        self.robot = MujocoRobot(self.peg_shape, hole_depth=hole_depth, peg_length=peg_length, **(robot_kwargs or {}))
+        self.peg_shape = resolve_shape(shape, hole_size, clearance)
+        super().__init__(
+            lambda: make_sim_robot(self.peg_shape, hole_depth=hole_depth, peg_length=peg_length, **(robot_kwargs or {})),
+            task=task, primitive_config=primitive_config, hole_position=hole_position, hole_yaw=hole_yaw,
+            max_primitives=max_primitives,
+        )
+        self.render_mode = render_mode
+        self.width, self.height = width, height
         self.render_every = render_every
         self.frame_per_step = frame_per_step
         # an instance attribute: the frame rate follows this env's render_every and control period
         self.metadata = {**self.metadata, "render_fps": 1.0 / (render_every * self.robot.control_period)}
         # frames are taken during primitives only when a render mode uses them; the tap passes every call on
         self._tapped = render_mode in ("rgb_array_list", "human") or frame_per_step
-        controlled: Robot = _FrameTap(self.robot, self._take_due_frames) if self._tapped else self.robot
-        self.controller = PrimitiveController(controlled, self.task.workspace(self.nominal_hole), safety_force,
-                                              safety_torque)
-        self.observation_space = self.task.observation_space()
-        self.action_space = hybrid_action_space()
+        if self._tapped:
+            self.controller.robot = _FrameTap(self.robot, self._take_due_frames)
         self.true_hole = self.nominal_hole
-        self._n_primitives = 0
-        self._needs_reset = True
         self._renderer: Any = None
         self._viewer: Any = None
         self._frames: list[np.ndarray] = []  # taken and not yet handed out
@@ -238,18 +131,7 @@ class PegInHoleEnv(gym.Env):
 
     # --- Gymnasium API -----------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        start = self.task.sample_episode(self.np_random, self.nominal_hole)
-        self.true_hole = start.hole
-        self.robot.set_hole_pose(self.true_hole.position, self.true_hole.yaw)
-        self.robot.seed(start.noise_seed)
-        self.robot.move_to(start.position, start.quaternion)
-        self.robot.tare()
-        state = self.robot.read_state()
-        self._n_primitives = 0
-        self._needs_reset = False
-        info = self._info(StepOutcome(), None, "none")
-        obs = self.task.observation(state, self.nominal_hole)
+        obs, info = super().reset(seed=seed, options=options)
         self._frames, self._shown, self._held_result, self._last_obs = [], None, None, obs
         if self._tapped:
             self._next_frame = self._period_now()
@@ -261,20 +143,13 @@ class PegInHoleEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        """Run one primitive: a hybrid action ``(k, x)``, or a ready-made :class:`~peg_envs.primitives.Primitive`
-        (how :class:`peg_envs.wrappers.DiscretePrimitives` passes parameters the Box excludes, e.g. f_lim = inf).
-
-        With ``frame_per_step``, a step that replays a frame of the last primitive ignores ``action`` (see the
-        class docstring, **Rendering**)."""
+        """Run ``action`` (see the action space). With ``frame_per_step``, a step that replays a frame of the last
+        primitive ignores ``action`` (see :class:`PegInHoleEnv`, **Rendering**)."""
         if self._held_result is not None:
             return self._replay_step()
-        self._check_running()
-        if isinstance(action, Primitive):
-            primitive = action
-        else:
-            k, params = validate_action(action)
-            primitive = make_primitive(k, params, self.primitive_config)
-        result = self._conclude_step(self.controller.run(primitive), primitive.kind.name.lower())
+        result = super().step(action)
+        if self.render_mode == "human":
+            self.render()
         if not self.frame_per_step:
             return result
         self._held_result, self._shown = result, None
@@ -304,7 +179,24 @@ class PegInHoleEnv(gym.Env):
             self._viewer = None
         self.robot.close()
 
-    # --- helpers -----------------------------------------------------------------------------------------------
+    # --- the robot side of the base ----------------------------------------------------------------------------
+    def _begin_episode(self, start: EpisodeStart) -> ToolState:
+        # the true hole is where the draw puts it; only reward and success see it
+        self.true_hole = start.hole
+        self.robot.set_hole_pose(self.true_hole.position, self.true_hole.yaw)
+        self.robot.seed(start.noise_seed)
+        self.robot.move_to(start.position, start.quaternion)
+        self.robot.tare()
+        return self.robot.read_state()
+
+    def _outcome(self, result: PrimitiveResult, steps_left: int) -> StepOutcome:
+        return self.task.outcome(result, self.true_hole, steps_left=steps_left)
+
+    def _extra_info(self, outcome: StepOutcome, state: ToolState) -> dict[str, Any]:
+        # In simulation a robot fault is the physics going unstable.
+        return {"true_hole_pose": self.true_hole.as_array(), "unstable": outcome.fault}
+
+    # --- rendering ---------------------------------------------------------------------------------------------
     def _draw(self) -> np.ndarray:
         import mujoco
 
@@ -352,28 +244,134 @@ class PegInHoleEnv(gym.Env):
         self._last_obs = result[0]
         return result
 
-    def _check_running(self) -> None:
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step(): the episode has ended")
 
-    def _conclude_step(self, result: PrimitiveResult, primitive_name: str):
-        """Count the step; observation, reward, termination and info after ``result`` (every action interface)."""
-        self._n_primitives += 1
-        outcome = self.task.outcome(result, self.true_hole, steps_left=self._max_steps - self._n_primitives)
-        truncated = not outcome.terminated and self._n_primitives >= self._max_steps
-        self._needs_reset = outcome.terminated or truncated
-        info = self._info(outcome, result, primitive_name)
-        if self.render_mode == "human":
-            self.render()
-        return self.task.observation(result.state, self.nominal_hole), outcome.reward, outcome.terminated, truncated, info
 
-    def _info(self, outcome: StepOutcome, result: PrimitiveResult | None, primitive: str) -> dict[str, Any]:
-        # In simulation a robot fault is the physics going unstable.
-        return {
-            **outcome.info(result, primitive, self._n_primitives),
-            "true_hole_pose": self.true_hole.as_array(),
-            "unstable": outcome.fault,
-        }
+class PegInHoleEnv(PrimitiveActions, PegSimEnv):
+    """## Description
+
+    Insert a peg into a hole whose pose is known only up to noise, with the paper's insertion primitives (Zhang et
+    al., ICRA 2022). A peg hangs from a simulated robot (:class:`~peg_envs.robots.mujoco_robot.MujocoRobot`: a
+    Cartesian impedance and a wrist F/T sensor). Each ``step`` runs one primitive to its exit through
+    :class:`~peg_envs.controller.PrimitiveController`, the same code that drives a real robot
+    (:class:`~peg_envs.real.PegRealEnv`).
+
+    ## Action Space
+
+    ``Tuple(Discrete(3), Box(9))``: ``(k, x)`` with ``k`` = 0 translation, 1 rotation, 2 insertion, and ``x``
+    (float32, shape (9,)) the parameters of *all* three primitives concatenated; the env reads only the slice of
+    ``k``. :attr:`action_parameter_sizes` = (4, 4, 1) declares the layout.
+
+    ======  ===========  =========================================================  ==========================
+    x       primitive    meaning                                                    bounds
+    ======  ===========  =========================================================  ==========================
+    0:3     translation  velocity (vx, vy, vz) in units of ``v_max`` (0.5 cm/s)     [-1, 1], norm capped at 1
+    3       translation  f_lim (N)                                                  [0, 5]
+    4:7     rotation     angular velocity (roll, pitch, yaw) in units of ``w_max``  [-1, 1], norm capped at 1
+    7       rotation     f_lim (N), on the torque about the axis over 25 mm         [0, 5]
+    8       insertion    f_lim (N); velocity (0, 0, -v_max)                         [0, 5]
+    ======  ===========  =========================================================  ==========================
+
+    ``step`` also takes a ready-made :class:`~peg_envs.primitives.Primitive` (what
+    :class:`~peg_envs.wrappers.DiscretePrimitives` passes: its f_lim = inf lies outside the Box). Bad input: a
+    ``k`` outside {0, 1, 2}, parameters of the wrong shape, or NaN / infinite parameters raise ``ValueError``;
+    finite parameters outside the Box are clipped to it (the convention for continuous actions). A primitive
+    exits on force (``|<v_d, F_ext>| / |v_d| > f_lim``), on travel (25 mm, 4 deg), on a time-out, or on a safety
+    stop (force over ``safety_force``, leaving the workspace); see :mod:`peg_envs.controller`.
+
+    ## Observation Space
+
+    ``Box(18)``, float32, in the *nominal* hole frame: tip position (cm), orientation as a rotation vector (deg),
+    linear (cm/s) and angular (deg/s) velocity, external force (N) and torque about the tip (N cm); the table is
+    in :mod:`peg_envs.task`.
+
+    ## Rewards
+
+    ``10 ** (3 - d)``, ``d`` the distance in cm from the tip to the goal (the true hole's axis at its bottom):
+    about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. On the successful step it
+    counts the primitives left in the budget (``success_reward_to_go``, explained at
+    :class:`~peg_envs.task.PegTask`).
+
+    ## Starting State
+
+    The true hole is the nominal plus N(0, (2 mm, 2 mm, 0.5 deg)) on x, y, yaw; the tip starts 30 mm above the
+    nominal hole, x and y uniform in [-30, 30] mm, yaw uniform in [-10, 10] deg; the F/T sensor is tared there.
+
+    ## Episode End
+
+    **Termination** on success (the tip within ``success_tolerance`` of the hole bottom and within
+    ``success_radius`` of its axis), on a safety stop, or when the simulation goes unstable (NaN state, deep
+    penetration; ``info["unstable"]``). **Truncation** after ``max_primitives`` primitives.
+
+    **Info**: ``is_success``, ``exit_reason`` (force / travel / timeout / safety / fault / no_motion; ``reset``
+    at reset), ``primitive`` (its name), ``travel`` (m, or rad for a rotation), ``duration`` (s of robot time),
+    ``safety_stop``, ``detail``, ``n_primitives``, ``true_hole_pose`` (x, y, z in m, yaw in rad), ``unstable``.
+
+    ## Arguments
+
+    Each default is written once, in the object the keyword sets (:class:`~peg_envs.task.PegTask`,
+    :class:`~peg_envs.primitives.PrimitiveConfig`, :mod:`peg_envs.geometry`); the values are repeated here to read.
+
+    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
+        (default "square")
+    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); default ``None``: the paper's size
+    :param clearance: hole size minus peg size (m); default ``None``: the paper's (round: 0.1 mm, see the docs)
+    :param max_primitives: primitives per episode before truncation (default 20; the paper's H is 10 or 20)
+    :param hole_position: nominal position of the hole's top-surface centre (m; default the origin)
+    :param hole_yaw: nominal yaw of the hole (rad; default 0)
+    :param hole_depth: depth of the hole, also the goal depth (m; default 0.02)
+    :param peg_length: length of the peg (m; default 0.05)
+    :param hole_noise_std: std of the true hole pose about the nominal on x, y, yaw (m, m, rad; default
+        (0.002, 0.002, 0.5 deg))
+    :param start_height: tip height above the nominal hole at reset (m; default 0.03)
+    :param start_xy_range: half-width of the uniform reset range of x and y (m; default 0.03)
+    :param start_yaw_range: half-width of the uniform reset range of yaw (rad; default 10 deg)
+    :param success_tolerance: success height tolerance above the hole bottom (m; default 0.002)
+    :param success_radius: success distance tolerance from the hole axis (m; default 0.003)
+    :param success_reward_to_go: on success, the last reward counts the goal reward for every primitive left
+        (default ``True``; see :class:`~peg_envs.task.PegTask`); ``False`` gives the paper's reward alone
+    :param v_max: translation speed at parameter norm 1 (m/s; default 0.005)
+    :param w_max: rotation speed at parameter norm 1 (rad/s; default 0.1)
+    :param translation_limit: travel limit of translation and insertion (m; default 0.025)
+    :param rotation_limit: travel limit of rotation (rad; default 4 deg)
+    :param primitive_timeout: time-out of each primitive (s of robot time; default 10)
+    :param rotation_lever_arm: lever arm that turns the rotation's torque into a force for f_lim (m; default 0.025)
+    :param safety_force: external force that stops any primitive and ends the episode (N; default 30)
+    :param safety_torque: external torque that stops any primitive and ends the episode (N m; default 3)
+    :param workspace_half_width: half-width in x and y of the workspace around the nominal hole (m; default 0.06)
+    :param max_tilt: tilt from vertical that triggers a safety stop (rad; default 20 deg)
+    :param robot_kwargs: further keywords of :class:`~peg_envs.robots.mujoco_robot.MujocoRobot` (timestep,
+        control_period, stiffness, friction, solref, force_noise, filter_cutoff, ...; default ``None``: none)
+    :param render_mode: ``None`` (default), ``"rgb_array"`` (:meth:`render` draws the current state),
+        ``"rgb_array_list"`` (:meth:`render` returns the frames taken during the primitives since the last call) or
+        ``"human"`` (a MuJoCo viewer, synced at every frame time); see **Rendering**
+    :param render_every: robot control periods between two frames taken while a primitive runs (control periods,
+        default 5, 30 ms each by default: 150 ms of robot time per frame); ``metadata["render_fps"]`` is
+        ``1 / (render_every * control_period)``, 6.67 frames per s at the defaults, so a video plays in robot time
+    :param frame_per_step: ``render_mode="rgb_array"`` only: hand out a primitive's frames one per step, for video
+        recorders that take one frame per step (see **Rendering**); default ``False``
+    :param width: width of rendered frames (px; default 320)
+    :param height: height of rendered frames (px; default 240)
+
+    **Rendering** (camera ``"side"``; the renderer is created at the first frame). With ``"rgb_array_list"``,
+    ``"human"``, or ``"rgb_array"`` plus ``frame_per_step``, a frame is taken at reset and then every
+    ``render_every`` control periods of robot time, counted from the reset and including the settling after each
+    stop (a stop settles 4 periods in one physics call: frames due inside it show its end), so an episode of
+    ``T`` robot seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames.
+    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``python -m rl_zoo3.record_video``) call :meth:`render`
+    once per step and keep one array per call, so they can only get every frame if each frame is a step:
+    ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its
+    first frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
+    ``info["frame_replay"] = True``; the following steps ignore their action and return the next frames the same
+    way, and the one that returns the last frame returns the primitive's real observation, reward, termination and
+    info. Episodes and rewards are unchanged; only the step count grows (one per frame). A step whose primitive
+    took no frame (a zero-velocity primitive) still renders one, the current state. Rendering does not touch the
+    physics: trajectories are bit-identical with and without it.
+
+    ## Version History
+
+    * v0: the paper's tasks (square, triangle, pentagon, tighter square, round), primitives and reward, with the
+      reward to go on success; ``render_every`` / ``frame_per_step`` frames during primitives.
+    """
 
 
 class _FrameTap(Robot):
@@ -409,16 +407,3 @@ class _FrameTap(Robot):
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._robot, name)  # optional, duck-typed methods such as tare()
-
-
-def _resolve_shape(shape: str | PegShape, hole_size: float | None, clearance: float | None) -> PegShape:
-    if isinstance(shape, PegShape):
-        base = shape
-    elif shape == "round":
-        base = PegShape("round", 0, ROUND_HOLE_SIZE, ROUND_CLEARANCE)
-    elif shape in SHAPES:
-        base = SHAPES[shape]
-    else:
-        raise ValueError(f"unknown shape {shape!r}; choose from {[*SHAPES, 'round']} or pass a PegShape")
-    return PegShape(base.name, base.sides, hole_size if hole_size is not None else base.hole_size,
-                    clearance if clearance is not None else base.clearance)

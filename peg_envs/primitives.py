@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from peg_envs.checks import check_number
+
 #: number of Box entries owned by each discrete action, in order (translation, rotation, insertion)
 ACTION_PARAMETER_SIZES: tuple[int, ...] = (4, 4, 1)
 F_LIM_MAX = 5.0  # N, the paper's bound on f_lim
@@ -107,6 +109,11 @@ class PrimitiveConfig:
     timeout: float = 10.0
     rotation_lever_arm: float = 0.025
     min_speed_fraction: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "w_max", "translation_limit", "rotation_limit", "timeout", "rotation_lever_arm"):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        check_number("min_speed_fraction", self.min_speed_fraction, low=0.0, high=1.0)
 
 
 def validate_action(action, n_params: int = sum(ACTION_PARAMETER_SIZES)) -> tuple[int, np.ndarray]:

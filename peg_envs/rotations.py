@@ -13,8 +13,6 @@ import math
 import mujoco
 import numpy as np
 
-IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
-
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
@@ -89,17 +87,3 @@ def quat_to_euler_zyx(q: np.ndarray) -> np.ndarray:
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
-
-def euler_zyx_to_quat(rpy: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`quat_to_euler_zyx`."""
-    cr, sr = math.cos(0.5 * rpy[0]), math.sin(0.5 * rpy[0])
-    cp, sp = math.cos(0.5 * rpy[1]), math.sin(0.5 * rpy[1])
-    cy, sy = math.cos(0.5 * rpy[2]), math.sin(0.5 * rpy[2])
-    return np.array(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
-    )

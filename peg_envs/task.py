@@ -36,52 +36,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from peg_envs.controller import PrimitiveResult, Workspace
+from peg_envs.checks import check_number, check_vector
+from peg_envs.controller import SAFETY_FORCE, SAFETY_TORQUE, PrimitiveResult, Workspace
+from peg_envs.geometry import HOLE_DEPTH
 from peg_envs.robots.base import ToolState
 from peg_envs.rotations import quat_mul, quat_rotate, quat_rotate_rows, quat_to_rotvec, yaw_quat
 
-OBS_DIM = 18
 _OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
-
-
-def check_number(name: str, value: Any, low: float = -math.inf, high: float = math.inf, low_open: bool = False) -> float:
-    """``value`` as a float if it is a finite number in ``[low, high]`` (``(low, high]`` with ``low_open``), else
-    a ValueError naming ``name``: a NaN or a negative physical constant must fail where it is given, not later.
-
-    :param name: the argument's name, for the error message
-    :param value: the value to check
-    :param low: smallest allowed value
-    :param high: largest allowed value
-    :param low_open: exclude ``low`` itself
-    """
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(number) or number > high or number < low or (low_open and number == low):
-        bound = f"{'above' if low_open else 'at least'} {low:g}" if low > -math.inf else "finite"
-        if high < math.inf:
-            bound += f" and at most {high:g}"
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-    return number
-
-
-def check_vector(name: str, value: Any, size: int, low: float = -math.inf) -> np.ndarray:
-    """``value`` as a float array of ``size`` finite numbers, each at least ``low``, else a ValueError naming ``name``.
-
-    :param name: the argument's name, for the error message
-    :param value: the value to check
-    :param size: the number of entries it must have
-    :param low: smallest allowed entry
-    """
-    try:
-        vector = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
-    if vector.shape != (size,) or not np.all(np.isfinite(vector)) or np.any(vector < low):
-        kind = "finite numbers" if low == -math.inf else f"finite numbers of at least {low:g}"
-        raise ValueError(f"{name} must be {size} {kind}, got {value!r}")
-    return vector
 
 
 @dataclass(frozen=True)
@@ -163,17 +124,20 @@ class PegTask:
     :param workspace_height: top of the workspace above the nominal top surface (m)
     :param workspace_depth: bottom of the workspace below the nominal top surface (m)
     :param max_tilt: largest tilt of the peg from vertical before a safety stop (rad)
+    :param safety_force: external force that stops any primitive and ends the episode (N), far above any f_lim
+    :param safety_torque: external torque that stops any primitive and ends the episode (N m)
     :param success_reward_to_go: on success the episode ends, and its last reward counts the goal reward once
         for every primitive left in the budget, as if the peg stayed at the goal until truncation. Without
         it, ending early forfeits the per-primitive reward, and hovering short of the bottom (about 300 per
         primitive at 5 mm) out-earns inserting (1000 once): a measured TS-MP-DQN run learned exactly that.
+        The one explanation of the reward to go; the envs and docs refer here.
     """
 
     hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
     start_height: float = 0.03
     start_xy_range: float = 0.03
     start_yaw_range: float = math.radians(10.0)
-    goal_depth: float = 0.02
+    goal_depth: float = HOLE_DEPTH
     success_tolerance: float = 0.002
     success_radius: float = 0.003
     reward_unit: float = 0.01
@@ -181,13 +145,16 @@ class PegTask:
     workspace_height: float = 0.06
     workspace_depth: float = 0.04
     max_tilt: float = math.radians(20.0)
+    safety_force: float = SAFETY_FORCE
+    safety_torque: float = SAFETY_TORQUE
     success_reward_to_go: bool = True
 
     def __post_init__(self) -> None:
         check_vector("hole_noise_std", self.hole_noise_std, 3, low=0.0)
         # start_height may be negative: a start inside the hole (the tests start there to probe its walls)
         check_number("start_height", self.start_height)
-        for name in ("goal_depth", "reward_unit", "workspace_half_width", "workspace_height", "workspace_depth"):
+        for name in ("goal_depth", "reward_unit", "workspace_half_width", "workspace_height", "workspace_depth",
+                     "safety_force", "safety_torque"):
             check_number(name, getattr(self, name), low=0.0, low_open=True)
         for name in ("start_xy_range", "start_yaw_range", "success_tolerance", "success_radius"):
             check_number(name, getattr(self, name), low=0.0)
@@ -242,6 +209,7 @@ class PegTask:
         return EpisodeStart(hole, noise_seed, position, quaternion)
 
     def workspace(self, nominal: HolePose) -> Workspace:
+        """The box around the nominal hole the tool must stay in, and the largest tilt."""
         h = self.workspace_half_width
         low = nominal.position + np.array([-h, -h, -self.workspace_depth])
         high = nominal.position + np.array([h, h, self.workspace_height])

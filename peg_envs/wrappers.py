@@ -3,11 +3,12 @@
 * :class:`DiscretePrimitives` (ids ``Peg<Shape>Discrete-v0``): the discrete primitives of Vuong et al. as
   the paper's "Baselines" section describes them, 52 fixed primitives behind a ``Discrete(52)`` action, for
   DQN.
-* :class:`PegVelocityEnv` (ids ``Peg<Shape>Velocity-v0``): continuous velocity control, a Cartesian twist
-  (``Box(6)``) held for a fixed time each step, for SAC.
+* :class:`~peg_envs.velocity.PegVelocityEnv` (ids ``Peg<Shape>Velocity-v0``): continuous velocity control, a
+  Cartesian twist (``Box(6)``) held for a fixed time each step, for SAC. It lives in :mod:`peg_envs.velocity`
+  and is re-exported here, where it was defined until issue 15.
 
-Both reuse :class:`~peg_envs.peg_in_hole.PegInHoleEnv` whole (robot, task, reset, observation, reward,
-success, safety checks, termination); only the action interface differs.
+Both share :class:`~peg_envs.peg_in_hole.PegInHoleEnv`'s robot, task, reset, observation, reward, success,
+safety checks and termination; only the action interface differs. This module also holds :class:`ScaleReward`.
 
 **The 52 discrete primitives.** The paper: "six translation or rotation directions (±X, ±Y, ±Z), two
 velocity choices (v = 0.2 or 0.5), and four force thresholds (f_lim = 1, 2, 3, +inf). Thus the total
@@ -53,10 +54,13 @@ from peg_envs.primitives import (
     Primitive,
     PrimitiveConfig,
     PrimitiveType,
-    capped_velocity,
     make_primitive,
     parameter_slice,
 )
+from peg_envs.velocity import PegVelocityEnv
+
+__all__ = ["DiscretePrimitiveSpec", "DiscretePrimitives", "PegVelocityEnv", "ScaleReward", "discrete_primitive_specs",
+           "make_discrete_env"]
 
 _AXES = "xyz"
 
@@ -226,79 +230,3 @@ class ScaleReward(gym.RewardWrapper):
 
     def reward(self, reward: SupportsFloat) -> float:
         return float(reward) * self.scale
-
-
-class PegVelocityEnv(PegInHoleEnv):
-    """The continuous-control baseline: a Cartesian twist held for ``control_periods`` robot control periods
-    per step, on the same robot, safety checks, observation, reward and reset as :class:`PegInHoleEnv`.
-
-    **Action space** ``Box(-1, 1, (6,))``, float32:
-
-    =====  ===================================================  ========================
-    index  meaning                                              bounds
-    =====  ===================================================  ========================
-    0:3    tip velocity (vx, vy, vz) in units of ``v_max``      [-1, 1], norm capped at 1
-    3:6    angular velocity (wx, wy, wz) in units of ``w_max``  [-1, 1], norm capped at 1
-    =====  ===================================================  ========================
-
-    The norms are capped as in the hybrid env, so the tool never moves faster than the primitives do
-    (0.5 cm/s, 0.1 rad/s by default). Out-of-bounds values are clipped; a wrong shape or a NaN / infinite
-    entry raises ``ValueError``.
-
-    **Step**: the twist is held for ``control_periods`` x the robot's control period (default 10 x 30 ms =
-    0.3 s), with no force or travel limit and no stop between steps, so consecutive steps make one continuous
-    motion. At full speed a step moves 1.5 mm, and pushing into a rigid contact for one step builds up about
-    3 N (2000 N/m x 1.5 mm), the scale of the primitives' f_lim: the agent can react to a contact long
-    before the safety limit. The safety checks of the primitive controller (force, torque, workspace, tilt)
-    run after every control period; a violation stops the robot and ends the episode.
-
-    **Observation, reward, termination**: as :class:`PegInHoleEnv` (``Box(18)``; ``10 ** (3 - d)`` per step;
-    success, safety stop, unstable simulation). ``info["primitive"]`` is ``"velocity"``,
-    ``info["exit_reason"]`` is ``"held"``, ``"safety"`` or ``"fault"``, ``info["travel"]`` the distance the
-    tip moved (m), ``info["n_primitives"]`` the steps taken.
-
-    **Truncation** after :attr:`max_steps` steps: the same simulated time as ``max_primitives`` primitives
-    that each run at full speed over their whole travel, ``translation_limit / v_max`` = 5 s each (the
-    longest a full-speed translation or insertion runs; in the same time the velocity agent can move as far
-    as H such primitives, H x 25 mm). ``max_steps = ceil(max_primitives x 5 s / 0.3 s)``: 334 steps (100.2 s)
-    for the default H = 20, 167 steps (50.1 s) for H = 10. Slower primitives, up to their 10 s time-out,
-    could take longer but cover no more distance.
-
-    :param shape: as :class:`PegInHoleEnv`
-    :param control_periods: robot control periods (default 30 ms each) one step holds its twist
-    :param max_primitives: the H whose time budget the episode gets (see Truncation)
-    :param max_steps: steps before truncation; ``None``: from ``max_primitives`` as above
-    :param env_kwargs: every other keyword of :class:`PegInHoleEnv` (``v_max``, ``w_max`` scale the action,
-        ``translation_limit`` / ``v_max`` sets the time budget per primitive)
-    """
-
-    #: not a hybrid action: nothing for sb3_hybrid to split
-    action_parameter_sizes = None  # type: ignore[assignment]
-
-    def __init__(self, shape: str = "square", *, control_periods: int = 10, max_primitives: int = 20,
-                 max_steps: int | None = None, **env_kwargs: Any) -> None:
-        if control_periods < 1:
-            raise ValueError(f"control_periods must be at least 1, got {control_periods}")
-        super().__init__(shape, max_primitives=max_primitives, **env_kwargs)
-        self.control_periods = control_periods
-        self.step_duration = control_periods * self.robot.control_period
-        budget = max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max
-        # the small margin keeps a budget that is a whole number of steps from rounding up on float error
-        self.max_steps = max_steps if max_steps is not None else math.ceil(budget / self.step_duration - 1e-9)
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
-        self._max_steps = self.max_steps
-        self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
-
-    def step(self, action):
-        self._check_running()
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (6,):
-            raise ValueError(f"a twist action has shape (6,), got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"a twist action must be finite, got {a}")
-        a = np.clip(a, -1.0, 1.0)
-        config = self.primitive_config
-        twist = np.concatenate([capped_velocity(a[:3], config.min_speed_fraction) * config.v_max,
-                                capped_velocity(a[3:], config.min_speed_fraction) * config.w_max])
-        return self._conclude_step(self.controller.hold(twist, self.control_periods), "velocity")

@@ -72,11 +72,6 @@ class ToolState:
         """Force and torque stacked, shape (6,)."""
         return np.concatenate([self.force, self.torque])
 
-    @property
-    def twist(self) -> np.ndarray:
-        """Linear and angular velocity stacked, shape (6,)."""
-        return np.concatenate([self.linear_velocity, self.angular_velocity])
-
 
 class Robot(abc.ABC):
     """A Cartesian-velocity-controlled arm holding a peg, with a wrist force/torque sensor.

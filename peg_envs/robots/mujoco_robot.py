@@ -15,11 +15,12 @@ torque about the tool point directly, the same wrench a wrist sensor gives after
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from peg_envs.geometry import PegShape, hole_geoms_xml, peg_mesh_xml
+from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, PegShape, hole_geoms_xml, peg_mesh_xml, resolve_shape
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_to_euler_zyx, yaw_quat
 
@@ -27,6 +28,8 @@ _G = 9.81
 # joint speed (m/s, rad/s) beyond which the simulation counts as diverging; PegSquare-v0 and the other tasks
 # peak at 0.02 m/s and 0.25 rad/s under random and scripted actions
 _UNSTABLE_SPEED = 10.0
+#: default control period of the simulated robot (s)
+CONTROL_PERIOD = 0.03
 
 
 def _scene_xml(shape: PegShape, *, timestep: float, hole_depth: float, peg_length: float, peg_mass: float,
@@ -127,9 +130,9 @@ class MujocoRobot(Robot):
         shape: PegShape,
         *,
         timestep: float = 0.005,
-        control_period: float = 0.03,
-        hole_depth: float = 0.02,
-        peg_length: float = 0.05,
+        control_period: float = CONTROL_PERIOD,
+        hole_depth: float = HOLE_DEPTH,
+        peg_length: float = PEG_LENGTH,
         peg_mass: float = 0.1,
         driver_mass: float = 1.0,
         driver_inertia: float = 1e-3,
@@ -308,3 +311,15 @@ class MujocoRobot(Robot):
             self.fault = f"simulation unstable: a joint speed beyond {_UNSTABLE_SPEED:g} m/s or rad/s"
         if self.fault is not None:
             raise RobotFault(self.fault)
+
+
+def make_sim_robot(shape: str | PegShape = "square", *, hole_size: float | None = None, clearance: float | None = None,
+                   **robot_kwargs: Any) -> MujocoRobot:
+    """The simulated robot of a peg task, the one way the sim envs and the digital twin build it.
+
+    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
+    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size
+    :param clearance: hole size minus peg size (m); ``None``: the paper's
+    :param robot_kwargs: keywords of :class:`MujocoRobot` (``hole_depth``, ``peg_length``, ``control_period``, ...)
+    """
+    return MujocoRobot(resolve_shape(shape, hole_size, clearance), **robot_kwargs)

@@ -1,4 +1,4 @@
-"""The digital twin: the simulation's MuJoCo robot, built exactly as the sim env builds it, servable by
+"""The digital twin: the simulation's MuJoCo robot, built by the factory the sim env uses, servable by
 ``peg-robot-server --robot mujoco``, with its true hole pose settable over the bridge.
 
 A real cell knows only the nominal hole pose; the twin must also be told where its (simulated) hole truly
@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, PegShape
 from peg_envs.robots.base import Robot, ToolState
 
 
@@ -59,20 +60,27 @@ class DigitalTwin(Robot):
         self.robot.close()
 
 
-def make_twin(shape: str = "square", hole_position: Sequence[float] | None = None, hole_yaw: float = 0.0,
-              **env_kwargs: Any) -> DigitalTwin:
-    """Build the twin of ``PegInHoleEnv(shape, **env_kwargs)`` (same geometry, contact and impedance settings).
+def make_twin(shape: str | PegShape = "square", hole_position: Sequence[float] | None = None, hole_yaw: float = 0.0, *,
+              hole_size: float | None = None, clearance: float | None = None, hole_depth: float = HOLE_DEPTH,
+              peg_length: float = PEG_LENGTH, robot_kwargs: dict[str, Any] | None = None) -> DigitalTwin:
+    """The twin of ``PegInHoleEnv(shape, ...)``: the sim's robot from the same factory,
+    :func:`~peg_envs.robots.mujoco_robot.make_sim_robot`, with the keywords the sim env gives it.
 
-    :param shape: the sim env's shape ("square", "triangle", "pentagon", "round")
-    :param hole_position: initial true position of the hole's top-surface centre (m); None: the env's nominal
+    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
+    :param hole_position: initial true position of the hole's top-surface centre (m); ``None``: the origin, the
+        sim env's default nominal hole
     :param hole_yaw: initial true yaw of the hole (rad)
-    :param env_kwargs: further keywords of :class:`~peg_envs.peg_in_hole.PegInHoleEnv` that shape the robot
-        (``hole_size``, ``clearance``, ``hole_depth``, ``peg_length``, ``robot_kwargs``)
+    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size
+    :param clearance: hole size minus peg size (m); ``None``: the paper's
+    :param hole_depth: depth of the hole (m; default 20 mm)
+    :param peg_length: length of the peg (m; default 50 mm)
+    :param robot_kwargs: further keywords of :class:`~peg_envs.robots.mujoco_robot.MujocoRobot`, as the sim env's
+        ``robot_kwargs``
     """
-    from peg_envs.peg_in_hole import PegInHoleEnv  # imports mujoco
+    from peg_envs.robots.mujoco_robot import make_sim_robot  # imports mujoco
 
-    # Building the sim env and keeping its robot guarantees the twin is the sim's robot, with no copied setup.
-    env = PegInHoleEnv(shape, **env_kwargs)
-    twin = DigitalTwin(env.robot)
-    twin.configure(env.nominal_hole.position if hole_position is None else hole_position, hole_yaw)
+    robot = make_sim_robot(shape, hole_size=hole_size, clearance=clearance, hole_depth=hole_depth, peg_length=peg_length,
+                           **(robot_kwargs or {}))
+    twin = DigitalTwin(robot)
+    twin.configure(np.zeros(3) if hole_position is None else hole_position, hole_yaw)
     return twin

@@ -1,0 +1,76 @@
+"""The action interfaces of the peg envs: how one action becomes one run of the primitive controller.
+
+Each is mixed into an env of :mod:`peg_envs.env_base` and supplies its action space, its
+``action_parameter_sizes`` and ``_act``:
+
+* :class:`PrimitiveActions`: the paper's hybrid action ``(k, x)`` (:mod:`peg_envs.primitives`), one primitive per
+  step, run to its exit;
+* :class:`VelocityActions`: a Cartesian twist ``Box(6)`` held for a fixed number of control periods per step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from peg_envs.controller import PrimitiveResult
+from peg_envs.env_base import PegEnvBase
+from peg_envs.primitives import (
+    ACTION_PARAMETER_SIZES,
+    Primitive,
+    capped_velocity,
+    hybrid_action_space,
+    make_primitive,
+    validate_action,
+)
+
+
+class PrimitiveActions(PegEnvBase):
+    """``Tuple(Discrete(3), Box(9))``: a hybrid action ``(k, x)`` (see :mod:`peg_envs.primitives`), or a ready-made
+    :class:`~peg_envs.primitives.Primitive` (how :class:`peg_envs.wrappers.DiscretePrimitives` passes parameters
+    the Box excludes, e.g. f_lim = inf)."""
+
+    action_parameter_sizes: tuple[int, ...] | None = ACTION_PARAMETER_SIZES
+    #: a step is one primitive, whose frames ``frame_per_step`` can hand out one per step
+    _frames_per_primitive = True
+
+    def _make_action_space(self) -> spaces.Tuple:
+        return hybrid_action_space()
+
+    def _act(self, action: Any) -> tuple[PrimitiveResult, str]:
+        if isinstance(action, Primitive):
+            primitive = action
+        else:
+            k, params = validate_action(action)
+            primitive = make_primitive(k, params, self.primitive_config)
+        return self.controller.run(primitive), primitive.kind.name.lower()
+
+
+class VelocityActions(PegEnvBase):
+    """``Box(-1, 1, (6,))``: a twist in units of ``v_max`` (linear) and ``w_max`` (angular), each norm capped at 1
+    as in the primitives, held for :attr:`control_periods` control periods with the controller's safety checks
+    (:meth:`~peg_envs.controller.PrimitiveController.hold`). Out-of-bounds values are clipped; a wrong shape or a
+    NaN / infinite entry raises ``ValueError``."""
+
+    action_parameter_sizes: tuple[int, ...] | None = None
+    #: a step is a fixed slice of robot time: ``render_every = control_periods`` gives one frame per step
+    _frames_per_primitive = False
+    #: robot control periods one step holds its twist (set by the env)
+    control_periods: int
+
+    def _make_action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+
+    def _act(self, action: Any) -> tuple[PrimitiveResult, str]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (6,):
+            raise ValueError(f"a twist action has shape (6,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"a twist action must be finite, got {a}")
+        a = np.clip(a, -1.0, 1.0)
+        config = self.primitive_config
+        twist = np.concatenate([capped_velocity(a[:3], config.min_speed_fraction) * config.v_max,
+                                capped_velocity(a[3:], config.min_speed_fraction) * config.w_max])
+        return self.controller.hold(twist, self.control_periods), "velocity"
