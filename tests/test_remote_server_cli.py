@@ -11,7 +11,7 @@ from robot_server_process import server_process
 
 from peg_envs.robots.base import RobotFault
 from peg_envs.robots.remote import RemoteRobot, RemoteRobotError, RobotConnectionError
-from peg_envs.robots.server import build_parser, load_robot
+from peg_envs.robots.server_cli import build_parser, load_robot
 
 KINEMATIC = ("--robot", "kinematic_robot:make_kinematic_robot")
 DOWN = np.array([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
@@ -95,7 +95,7 @@ def test_sigterm_shuts_down_cleanly():
 
 def refused(argv, capsys, env=None, monkeypatch=None):
     """Parse ``argv`` as peg-robot-server would and return the error printed for it."""
-    from peg_envs.robots.server import parse_args
+    from peg_envs.robots.server_cli import parse_args
 
     if monkeypatch is not None:
         monkeypatch.delenv("PEG_ROBOT_TOKEN", raising=False)
@@ -125,7 +125,7 @@ def test_empty_token_is_refused_not_silently_disabled(capsys, monkeypatch, tmp_p
 
 
 def test_token_from_a_file(monkeypatch, tmp_path):
-    from peg_envs.robots.server import parse_args
+    from peg_envs.robots.server_cli import parse_args
 
     monkeypatch.delenv("PEG_ROBOT_TOKEN", raising=False)
     path = tmp_path / "token"
@@ -137,7 +137,7 @@ def test_token_from_a_file(monkeypatch, tmp_path):
 
 
 def test_binding_beyond_loopback_needs_a_token_or_an_explicit_waiver(capsys, monkeypatch):
-    from peg_envs.robots.server import parse_args
+    from peg_envs.robots.server_cli import parse_args
 
     error = refused(["--host", "0.0.0.0"], capsys, monkeypatch=monkeypatch)
     assert "--host" in error and "token" in error and "--insecure-no-token" in error
@@ -148,7 +148,7 @@ def test_binding_beyond_loopback_needs_a_token_or_an_explicit_waiver(capsys, mon
 
 
 def test_negative_workspace_parses():
-    from peg_envs.robots.server import parse_args
+    from peg_envs.robots.server_cli import parse_args
 
     args = parse_args(["--workspace", "-0.05,-0.2,0.0,0.55,0.0,0.15", "--max-force", "15"])
     assert args.workspace == [-0.05, -0.2, 0.0, 0.55, 0.0, 0.15] and args.max_force == 15.0
