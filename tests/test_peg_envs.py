@@ -48,11 +48,40 @@ def test_check_env(env_id):
     env.close()
 
 
-def test_import_is_cheap_and_independent():
-    heavy = "('mujoco', 'torch', 'stable_baselines3', 'sb3_hybrid')"
-    code = f"import sys, peg_envs; print(sorted(m for m in {heavy} if m in sys.modules))"
+@pytest.mark.parametrize(
+    "module, heavy",
+    [
+        # registering the ids imports not even mujoco
+        ("peg_envs", ("mujoco", "torch", "stable_baselines3", "sb3_hybrid")),
+        # the envs themselves need mujoco but no RL library
+        ("peg_envs.wrappers", ("torch", "stable_baselines3", "sb3_hybrid")),
+        ("peg_envs.real", ("torch", "stable_baselines3", "sb3_hybrid")),
+    ],
+)
+def test_import_is_cheap_and_independent(module, heavy):
+    code = f"import sys, {module}; print(sorted(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_robots_never_import_the_envs():
+    """The robot layer sits below the envs: no module of peg_envs/robots imports an env module, even lazily."""
+    import ast
+    from pathlib import Path
+
+    envs = {"peg_envs.env_base", "peg_envs.actions", "peg_envs.peg_in_hole", "peg_envs.velocity", "peg_envs.real",
+            "peg_envs.wrappers", "peg_envs.scripted"}
+    robots = Path(peg_envs.__file__).parent / "robots"
+    for path in sorted(robots.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom):  # "from peg_envs import real" names peg_envs.real too
+                names = {node.module or "", *(f"{node.module}.{alias.name}" for alias in node.names)}
+            else:
+                continue
+            bad = sorted(names & envs)
+            assert not bad, f"{path.name}:{node.lineno} imports {bad}"
 
 
 def test_rgb_array_render():

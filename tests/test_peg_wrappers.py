@@ -242,13 +242,6 @@ def test_bad_velocity_actions():
     env.close()
 
 
-def test_importing_the_wrappers_imports_no_rl_library():
-    heavy = "('torch', 'stable_baselines3', 'sb3_hybrid')"
-    code = f"import sys, peg_envs.wrappers; print(sorted(m for m in {heavy} if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]"
-
-
 # --- training with SB3's own DQN and SAC, and through RL Zoo ---------------------------------------------------
 def test_dqn_trains_on_the_discrete_baseline():
     from stable_baselines3 import DQN
