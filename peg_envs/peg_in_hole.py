@@ -288,7 +288,7 @@ class PegInHoleEnv(PrimitiveActions, PegSimEnv):
 
     ``10 ** (3 - d)``, ``d`` the distance in cm from the tip to the goal (the true hole's axis at its bottom):
     about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. On the successful step it
-    counts the primitives left in the budget (``success_reward_to_go``, explained at
+    counts the primitives left in the budget (``success_reward_to_go``, see
     :class:`~peg_envs.task.PegTask`).
 
     ## Starting State

@@ -51,7 +51,7 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
 
     ``10 ** (3 - d)`` measures ``d`` (cm) to the goal under the *nominal* hole (the true one is unknown), so it is
     an estimate, not the sim's reward; on success it counts the primitives left, as in the sim
-    (``success_reward_to_go``, explained at :class:`~peg_envs.task.PegTask`).
+    (``success_reward_to_go``, see :class:`~peg_envs.task.PegTask`).
 
     ## Starting State
 

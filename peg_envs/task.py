@@ -127,10 +127,9 @@ class PegTask:
     :param safety_force: external force that stops any primitive and ends the episode (N), far above any f_lim
     :param safety_torque: external torque that stops any primitive and ends the episode (N m)
     :param success_reward_to_go: on success the episode ends, and its last reward counts the goal reward once
-        for every primitive left in the budget, as if the peg stayed at the goal until truncation. Without
-        it, ending early forfeits the per-primitive reward, and hovering short of the bottom (about 300 per
-        primitive at 5 mm) out-earns inserting (1000 once): a measured TS-MP-DQN run learned exactly that.
-        The one explanation of the reward to go; the envs and docs refer here.
+        for every primitive left in the budget, as if the peg stayed at the goal until truncation; ``False``: the
+        paper's reward alone. Why (without it, hovering short of the bottom out-earns inserting, and a measured
+        run learned that): docs/peg_envs.md, "Reward, success, episode end", the one place it is explained.
     """
 
     hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))

@@ -47,7 +47,7 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
     ## Rewards
 
     As :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, per step: ``10 ** (3 - d)``, on success times ``1 +`` the steps
-    left (``success_reward_to_go``, explained at :class:`~peg_envs.task.PegTask`).
+    left (``success_reward_to_go``, see :class:`~peg_envs.task.PegTask`).
 
     ## Starting State
 
