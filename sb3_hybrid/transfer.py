@@ -17,8 +17,9 @@ The first strategy needs no code: ``TSMPDQN.load(path, env=new_env)`` and ``eval
 - **schedules**: as a fresh ``learn()`` (``reset_num_timesteps=True``): epsilon restarts at
   ``exploration_initial_eps`` and decays over ``exploration_fraction`` of ``actor_steps + critic_steps``; the
   smoothing sigma restarts at ``policy_noise_initial`` (episode count 0); the first ``learning_starts`` steps
-  are uniformly random (they fill the fresh buffer and count towards the actor-only phase). The epsilon
-  schedule is rebuilt from the model's ``exploration_*`` attributes, so setting them before the call changes it;
+  are uniformly random (they fill the fresh buffer and count towards the actor-only phase). Both schedules
+  are rebuilt from the model's ``exploration_*`` and ``policy_noise_*`` attributes, so setting them before the
+  call changes them;
 - **actor reset**: new weights for the actor and its target (the target starts equal to the actor) and a new
   optimiser; with ``reset_actor=False`` the actor, its target and its optimiser state are kept;
 - **seeding**: a model with a ``seed`` seeds the new env with it, as the constructor does;
@@ -247,7 +248,7 @@ def fine_tune(
         model.replay_buffer = _fresh_replay_buffer(model)
     if reset_actor:
         reinitialise_actor(model)
-    model._build_exploration_schedule()
+    model._build_schedules()
     # The boundary in the model's current count; learn() moves it if the count restarts at 0.
     model.critics_frozen = actor_steps > 0
     model._critics_unfreeze_at = model.num_timesteps + actor_steps if actor_steps > 0 else None

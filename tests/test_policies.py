@@ -169,10 +169,42 @@ def test_deterministic_predict_is_noise_free_and_stochastic_is_not():
         again = model.predict(obs, deterministic=True)[0]
         assert again[0] == first[0]
         np.testing.assert_array_equal(again[1], first[1])
-    assert model.policy.parameter_noise_std == pytest.approx(0.2)
+    assert model.policy_noise == pytest.approx(0.2)
     noisy = [model.predict(obs, deterministic=False)[0][1] for _ in range(20)]
     deviation = np.abs(np.stack(noisy) - first[1]).max()
     assert 0 < deviation <= np.exp(-2) + 1e-6  # noise present, clipped at c (Box [-1, 1] is already scaled)
+
+
+def test_smoothing_sigma_and_clip_are_the_algorithms_and_reach_the_policy_as_arguments():
+    model = TSMPDQN("MlpPolicy", HybridReachEnv(), seed=0, exploration_initial_eps=0.0)
+    obs = np.zeros(1, dtype=np.float32)
+    greedy = model.predict(obs, deterministic=True)[0][1]
+    # The policy alone holds no noise: it acts at the actor's parameters whatever `deterministic` says.
+    for _ in range(5):
+        np.testing.assert_array_equal(model.policy.predict(obs, deterministic=False)[0][1], greedy)
+    # A clip set on the model takes effect at the next call, when acting as in training.
+    model.noise_clip = 0.01
+    noisy = np.stack([model.predict(obs)[0][1] for _ in range(20)])
+    assert 0 < np.abs(noisy - greedy).max() <= 0.01 + 1e-6
+    model.policy_noise = 0.0
+    np.testing.assert_array_equal(model.predict(obs)[0][1], greedy)
+    parameters = th.zeros(1000, 3)
+    smoothed = model.policy.smooth(parameters, 0.5, 0.1)
+    assert smoothed.abs().max().item() == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("policy_kwargs", [None, {"net_arch": [16]}, {"net_arch": [16], "n_critics": 2}])
+def test_the_algorithm_builds_the_layout_once_and_hands_it_down(tmp_path, policy_kwargs):
+    model = TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_kwargs=policy_kwargs)
+    assert model.policy.action_form is model.action_form
+    for network in (model.actor, model.actor_target, model.critic, model.critic_target):
+        assert network.layout is model.layout
+    # The algorithm's own arguments reach the policy for its construction only: the saved policy_kwargs are the user's.
+    assert model.policy_kwargs == ({} if policy_kwargs is None else policy_kwargs)
+    model.save(tmp_path / "model.zip")
+    loaded = TSMPDQN.load(tmp_path / "model.zip")
+    assert loaded.policy_kwargs == model.policy_kwargs
+    assert loaded.actor.layout is loaded.layout and loaded.layout.parameter_sizes == (1, 2, 0)
 
 
 def test_epsilon_one_picks_random_discrete_actions():

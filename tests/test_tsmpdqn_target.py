@@ -56,13 +56,15 @@ def test_target_uses_target_actor_parameters():
 
 def test_policy_noise_decays_linearly_over_episodes():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_noise_decay_episodes=100, learning_starts=0, seed=0)
-    assert model._policy_noise_at(0) == pytest.approx(0.2)
-    assert model._policy_noise_at(50) == pytest.approx(0.1)
-    assert model._policy_noise_at(100) == pytest.approx(0.0)
-    assert model._policy_noise_at(1000) == pytest.approx(0.0)
+    schedule = model.policy_noise_schedule
+    assert schedule(0) == pytest.approx(0.2)
+    assert schedule(50) == pytest.approx(0.1)
+    assert schedule(100) == pytest.approx(0.0)
+    assert schedule(1000) == pytest.approx(0.0)
     model.learn(50)  # 50 one-step episodes
     assert model.policy_noise == pytest.approx(0.2 * (1 - 49 / 100), abs=0.003)
-    assert model.policy.parameter_noise_std == model.policy_noise
+    assert model.policy_noise == schedule(49)  # read at the last step, before its episode was counted
+    assert TSMPDQN("MlpPolicy", HybridBanditEnv(), policy_noise_decay_episodes=0).policy_noise_schedule(0) == 0.0
 
 
 def test_inverting_gradients_bounds_the_linear_actor():

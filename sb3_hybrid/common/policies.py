@@ -24,7 +24,14 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_hybrid.common.spaces import FlatHybridAction, HybridActionLayout, hybrid_action_form, hybrid_action_layout
+from sb3_hybrid.common.spaces import (
+    LAYOUT_ATTRIBUTE,
+    FlatHybridAction,
+    HybridActionForm,
+    HybridActionLayout,
+    HybridActionSpaceError,
+    hybrid_action_form,
+)
 
 #: how the actor keeps parameters inside their bounds
 PARAMETER_BOUNDINGS = ("tanh", "inverting_gradients")
@@ -38,9 +45,9 @@ class ParameterActor(BasePolicy):
     :param net_arch: hidden layer sizes
     :param features_extractor: network extracting features from observations
     :param features_dim: number of features
+    :param layout: the validated hybrid action layout (the policy's, built once for the actor and the critic)
     :param activation_fn: activation function of the hidden layers
     :param normalize_images: whether to divide image observations by 255
-    :param action_parameter_sizes: parameter layout (one size per discrete action)
     :param squash_output: ``True`` bounds the output with tanh; ``False`` gives a linear output, kept in
         bounds by inverting gradients during training and clipped when acting
     """
@@ -52,9 +59,9 @@ class ParameterActor(BasePolicy):
         net_arch: list[int],
         features_extractor: nn.Module,
         features_dim: int,
+        layout: HybridActionLayout,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
-        action_parameter_sizes: Sequence[int] | None = None,
         squash_output: bool = True,
     ):
         super().__init__(
@@ -67,8 +74,7 @@ class ParameterActor(BasePolicy):
         self.net_arch = net_arch
         self.features_dim = features_dim
         self.activation_fn = activation_fn
-        self.action_parameter_sizes = action_parameter_sizes
-        layout = hybrid_action_layout(action_space, action_parameter_sizes)
+        self.layout = layout
         self.mu = nn.Sequential(
             *create_mlp(features_dim, layout.n_parameters, net_arch, activation_fn, squash_output=squash_output)
         )
@@ -80,7 +86,7 @@ class ParameterActor(BasePolicy):
             features_dim=self.features_dim,
             activation_fn=self.activation_fn,
             features_extractor=self.features_extractor,
-            action_parameter_sizes=self.action_parameter_sizes,
+            layout=self.layout,
             squash_output=self.squash_output,
         )
         return data
@@ -437,12 +443,12 @@ class HybridCritic(BaseModel):
     :param net_arch: hidden layer sizes of each Q-network
     :param features_extractor: network extracting features from observations
     :param features_dim: number of features
+    :param layout: the validated hybrid action layout (the policy's, built once for the actor and the critic)
     :param activation_fn: activation function of the hidden layers
     :param normalize_images: whether to divide image observations by 255
     :param n_critics: number of Q-networks (2: twin Q-learning; 1: a single Q-network)
     :param share_features_extractor: whether the features extractor is the actor's (then only the actor
         loss trains it)
-    :param action_parameter_sizes: parameter layout (one size per discrete action)
     :param multi_pass: multi-pass Q-networks (MP-DQN) or single pass over the joint parameters (P-DQN)
     """
 
@@ -455,17 +461,17 @@ class HybridCritic(BaseModel):
         net_arch: list[int],
         features_extractor: BaseFeaturesExtractor,
         features_dim: int,
+        layout: HybridActionLayout,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
         n_critics: int = 2,
         share_features_extractor: bool = False,
-        action_parameter_sizes: Sequence[int] | None = None,
         multi_pass: bool = True,
     ):
         super().__init__(
             observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
         )
-        layout = hybrid_action_layout(action_space, action_parameter_sizes)
+        self.layout = layout
         self.share_features_extractor = share_features_extractor
         self.n_critics = n_critics
         self.qf = MultiPassQEnsemble(features_dim, layout, net_arch, activation_fn, multi_pass, n_networks=n_critics)
@@ -537,10 +543,12 @@ class HybridCritic(BaseModel):
 class HybridPolicy(BasePolicy):
     """Policy for hybrid actions: a parameter actor, Q-network(s), and target copies of both.
 
-    Acting: the actor gives the parameters of every discrete action; when not deterministic they are
-    smoothed with clipped Gaussian noise of standard deviation ``parameter_noise_std`` (the algorithm
-    updates it, see TS-MP-DQN); the discrete action is the argmax of the first Q-network at those
-    parameters. Epsilon-greedy exploration over k is the algorithm's job, as in SB3's DQN.
+    Acting: the actor gives the parameters of every discrete action, smoothed with the clipped Gaussian noise
+    that :meth:`predict_flat` is given; the discrete action is the argmax of the first Q-network at those
+    parameters. The policy holds no noise of its own: the smoothing sigma (a schedule), its clip and the
+    epsilon-greedy choice of k are the algorithm's, which passes sigma and clip with every call, when acting
+    and in training alike (see TS-MP-DQN), as SB3's DQN keeps epsilon. So the policy alone (``predict``) acts
+    greedily at the actor's parameters.
 
     :param observation_space: observation space
     :param action_space: the hybrid action space, in any of the forms of :mod:`sb3_hybrid.common.spaces`
@@ -558,11 +566,12 @@ class HybridPolicy(BasePolicy):
     :param n_critics: number of Q-networks
     :param share_features_extractor: whether actor and Q-networks share the features extractor
     :param action_parameter_sizes: parameter layout (one size per discrete action); ``None`` infers an
-        equal split
+        equal split (or takes ``action_form``'s)
     :param multi_pass: multi-pass Q-networks (MP-DQN) or a single pass over the joint parameters (P-DQN)
     :param parameter_bounding: ``"tanh"`` squashes the actor output; ``"inverting_gradients"`` keeps it
         linear and bounds it by inverting gradients in training (as the reference MP-DQN code does)
-    :param noise_clip: clip c of the smoothing noise, in scaled units (paper: e^-2)
+    :param action_form: the action space's form as the algorithm validated it (its layout then goes to the
+        actor and the critic as it is); ``None`` builds it from ``action_space`` and ``action_parameter_sizes``
     """
 
     actor: ParameterActor
@@ -587,11 +596,17 @@ class HybridPolicy(BasePolicy):
         action_parameter_sizes: Sequence[int] | None = None,
         multi_pass: bool = True,
         parameter_bounding: str = "tanh",
-        noise_clip: float = float(np.exp(-2.0)),
+        action_form: HybridActionForm | None = None,
     ):
         if parameter_bounding not in PARAMETER_BOUNDINGS:
             raise ValueError(f"parameter_bounding must be one of {PARAMETER_BOUNDINGS}, got {parameter_bounding!r}")
-        action_form = hybrid_action_form(action_space, action_parameter_sizes)
+        if action_form is None:
+            action_form = hybrid_action_form(action_space, action_parameter_sizes)
+        elif action_parameter_sizes is not None and tuple(action_parameter_sizes) != action_form.layout.parameter_sizes:
+            raise HybridActionSpaceError(
+                f"`{LAYOUT_ATTRIBUTE}`={tuple(action_parameter_sizes)} disagrees with the action form's "
+                f"{action_form.layout.parameter_sizes}"
+            )
         super().__init__(
             observation_space,
             action_space,
@@ -615,15 +630,12 @@ class HybridPolicy(BasePolicy):
         self.action_parameter_sizes = self.layout.parameter_sizes
         self.multi_pass = multi_pass
         self.parameter_bounding = parameter_bounding
-        self.noise_clip = noise_clip
-        #: standard deviation of the smoothing noise used when acting non-deterministically (scaled units)
-        self.parameter_noise_std = 0.0
         common = {
             "observation_space": self.observation_space,
             "action_space": self.action_space,
+            "layout": self.layout,
             "activation_fn": activation_fn,
             "normalize_images": normalize_images,
-            "action_parameter_sizes": self.action_parameter_sizes,
         }
         self.actor_kwargs = {**common, "net_arch": actor_arch, "squash_output": parameter_bounding == "tanh"}
         self.critic_kwargs = {
@@ -677,7 +689,6 @@ class HybridPolicy(BasePolicy):
             action_parameter_sizes=self.action_parameter_sizes,
             multi_pass=self.multi_pass,
             parameter_bounding=self.parameter_bounding,
-            noise_clip=self.noise_clip,
         )
         return data
 
@@ -689,27 +700,31 @@ class HybridPolicy(BasePolicy):
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
         return HybridCritic(**critic_kwargs).to(self.device)
 
-    def smooth(self, parameters: th.Tensor, std: float, clip: bool = True) -> th.Tensor:
-        """Policy smoothing: ``clip(x + clip(N(0, std), -c, c), -1, 1)`` in scaled units.
+    @staticmethod
+    def smooth(parameters: th.Tensor, noise_std: float, noise_clip: float, clip: bool = True) -> th.Tensor:
+        """Policy smoothing: ``clip(x + clip(N(0, noise_std), -noise_clip, noise_clip), -1, 1)`` in scaled units.
 
         :param parameters: scaled parameters (B, P)
-        :param std: standard deviation of the noise; 0 adds none
+        :param noise_std: standard deviation sigma of the noise; 0 adds none
+        :param noise_clip: clip c of the noise
         :param clip: whether to clip the result to [-1, 1] (inverting gradients needs the unclipped value)
         """
-        if std > 0:
-            noise = th.randn_like(parameters).mul_(std).clamp_(-self.noise_clip, self.noise_clip)
+        if noise_std > 0:
+            noise = th.randn_like(parameters).mul_(noise_std).clamp_(-noise_clip, noise_clip)
             parameters = parameters + noise
         return parameters.clamp(-1.0, 1.0) if clip else parameters
 
-    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor]:
-        """Greedy discrete actions (B,) and scaled parameters (B, P), smoothed unless ``deterministic``."""
-        parameters = self.actor(obs)
-        parameters = self.smooth(parameters, 0.0 if deterministic else self.parameter_noise_std)
+    def forward(
+        self, obs: PyTorchObs, noise_std: float = 0.0, noise_clip: float = float("inf")
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Greedy discrete actions (B,) and scaled parameters (B, P), smoothed as :meth:`smooth` with ``noise_std``
+        and ``noise_clip`` (the default adds no noise)."""
+        parameters = self.smooth(self.actor(obs), noise_std, noise_clip)
         discrete = self.critic.q1_forward(obs, parameters).argmax(dim=1)
         return discrete, parameters
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        discrete, parameters = self(observation, deterministic)
+        discrete, parameters = self(observation)
         return th.cat([discrete.unsqueeze(1).to(parameters.dtype), parameters], dim=1)
 
     def predict(  # type: ignore[override]
@@ -725,26 +740,30 @@ class HybridPolicy(BasePolicy):
         parameters of all discrete actions in ``x`` (flat form), ``(k, (x_0, ..., x_{K-1}))`` (nested) or
         ``(k, x_0, ..., x_{m-1})`` (per-action Boxes).
 
+        The policy alone is greedy at the actor's parameters: the smoothing noise and epsilon are the algorithm's
+        (``model.predict``).
+
         :param observation: the input observation (one, or a batch as a VecEnv gives it)
         :param state: unused (no recurrent policies), returned unchanged
         :param episode_start: unused
-        :param deterministic: no smoothing noise on the parameters
+        :param deterministic: unused (the policy alone adds no noise)
         :return: the action(s) and the (unchanged) state
         """
-        actions, vectorized_env = self.predict_flat(observation, deterministic)
+        actions, vectorized_env = self.predict_flat(observation)
         env_actions = [self.action_form.to_env(k, x) for k, x in actions]
         if not vectorized_env:
             return env_actions[0], state
         return env_actions, state
 
     def predict_flat(
-        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool = False
+        self, observation: np.ndarray | dict[str, np.ndarray], noise_std: float = 0.0, noise_clip: float = float("inf")
     ) -> tuple[list[FlatHybridAction], bool]:
         """The flat actions ``(k, x)`` for one observation or a batch, ``x`` the parameters of all discrete actions
         in ``[low, high]`` (float32), and whether the observation was a batch.
 
         :param observation: the input observation (one, or a batch as a VecEnv gives it)
-        :param deterministic: no smoothing noise on the parameters
+        :param noise_std: sigma of the smoothing noise on the scaled parameters (the default adds none)
+        :param noise_clip: clip c of that noise (the default leaves it unclipped)
         """
         self.set_training_mode(False)
         if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
@@ -754,7 +773,7 @@ class HybridPolicy(BasePolicy):
             )
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
         with th.no_grad():
-            discrete, parameters = self(obs_tensor, deterministic)
+            discrete, parameters = self(obs_tensor, noise_std, noise_clip)
         ks = discrete.cpu().numpy()
         xs = np.clip(self.layout.unscale(parameters.cpu().numpy()), self.layout.low, self.layout.high).astype(np.float32)
         return [(int(k), x) for k, x in zip(ks, xs, strict=True)], vectorized_env
@@ -793,7 +812,7 @@ class MultiInputPolicy(HybridPolicy):
     :param action_parameter_sizes: parameter layout
     :param multi_pass: multi-pass Q-networks or a single pass
     :param parameter_bounding: ``"tanh"`` or ``"inverting_gradients"``
-    :param noise_clip: clip of the smoothing noise, scaled units
+    :param action_form: the action space's form as the algorithm validated it; ``None`` builds it
     """
 
     def __init__(
@@ -813,7 +832,7 @@ class MultiInputPolicy(HybridPolicy):
         action_parameter_sizes: Sequence[int] | None = None,
         multi_pass: bool = True,
         parameter_bounding: str = "tanh",
-        noise_clip: float = float(np.exp(-2.0)),
+        action_form: HybridActionForm | None = None,
     ):
         super().__init__(
             observation_space,
@@ -831,5 +850,5 @@ class MultiInputPolicy(HybridPolicy):
             action_parameter_sizes,
             multi_pass,
             parameter_bounding,
-            noise_clip,
+            action_form,
         )

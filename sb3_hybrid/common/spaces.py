@@ -207,7 +207,8 @@ def _per_action_box(space: spaces.Space, index: int) -> spaces.Box:
 class HybridActionForm:
     """How an env writes its hybrid actions, and the conversion between that form and the flat ``(k, x)`` used inside.
 
-    Built by :func:`hybrid_action_form`; the algorithms keep one (``model.action_form``), their policy too.
+    Built by :func:`hybrid_action_form`; an algorithm builds one (``model.action_form``) and hands it to its policy,
+    which hands its layout to the actor and the critic.
 
     :param form: ``"flat"``, ``"nested"`` or ``"per_action"`` (see the module docstring)
     :param layout: the flat layout: sizes and bounds of every action's parameters, concatenated

@@ -3,8 +3,30 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch as th
+
+
+@dataclass(frozen=True)
+class EpisodeLinearSchedule:
+    """A value that moves linearly from ``initial`` to ``final`` over ``episodes`` episodes, then stays at ``final``:
+    TS-MP-DQN's smoothing sigma, which decays over trajectories, not over the progress of a ``learn`` call.
+
+    :param initial: the value at episode 0
+    :param final: the value from episode ``episodes`` on (from the start when ``episodes <= 0``)
+    :param episodes: the length of the decay, in episodes
+    """
+
+    initial: float
+    final: float
+    episodes: int
+
+    def __call__(self, episode: int) -> float:
+        if self.episodes <= 0:
+            return self.final
+        fraction = min(1.0, episode / self.episodes)
+        return self.initial + fraction * (self.final - self.initial)
 
 
 @th.no_grad()

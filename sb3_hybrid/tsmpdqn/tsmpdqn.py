@@ -35,7 +35,7 @@ from sb3_hybrid.common.spaces import (
     declared_parameter_sizes,
     hybrid_action_form,
 )
-from sb3_hybrid.common.utils import soft_update
+from sb3_hybrid.common.utils import EpisodeLinearSchedule, soft_update
 from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
 
 SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
@@ -43,7 +43,7 @@ SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
 #: an action inside the algorithm: ``(k, x)`` with the parameters of all K actions in x (see ``action_form``)
 HybridAction = FlatHybridAction
 
-#: algorithm arguments that configure the policy; they must not also be given in ``policy_kwargs``
+#: algorithm arguments that configure the policy or its smoothing; they must not also be given in ``policy_kwargs``
 _POLICY_ARGUMENTS = ("n_critics", "multi_pass", "parameter_bounding", "noise_clip", "action_parameter_sizes")
 
 
@@ -256,18 +256,19 @@ class TSMPDQN(OffPolicyAlgorithm):
         clashes = [name for name in _POLICY_ARGUMENTS if name in self.policy_kwargs and self.policy_kwargs[name] != own[name]]
         if clashes:
             raise ValueError(f"Pass {clashes} to {type(self).__name__}(...) directly, not through policy_kwargs")
-        return {**self.policy_kwargs, **own}
+        # The noise clip goes with sigma to every smoothing call, and the layout inside the form the algorithm built.
+        user = {name: value for name, value in self.policy_kwargs.items() if name not in _POLICY_ARGUMENTS}
+        return {
+            **user,
+            "n_critics": self.n_critics,
+            "multi_pass": self.multi_pass,
+            "parameter_bounding": self.parameter_bounding,
+            "action_form": self.action_form,
+        }
 
-    def _setup_model(self) -> None:
-        self._setup_lr_schedule()
-        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
-        self.set_random_seed(self.seed)
-        # Rebuilt from the saved action space on load, so a model loaded without an env acts in the env's form.
-        self.action_form = self._resolve_action_form()
-        self.layout = self.action_form.layout
-        self.action_parameter_sizes = self.layout.parameter_sizes
-
-        # SB3 sizes its buffers from the action space, which a Tuple does not have: use the hybrid versions.
+    def _resolve_replay_buffer_class(self) -> None:
+        """Set ``replay_buffer_class`` (and the n-step kwargs) to a hybrid buffer before SB3's ``_setup_model`` builds
+        it: SB3's own buffers size their actions from the action space, which a Tuple does not have."""
         if self.replay_buffer_class is None:
             if isinstance(self.observation_space, spaces.Dict):
                 if self.n_steps > 1:
@@ -285,36 +286,39 @@ class TSMPDQN(OffPolicyAlgorithm):
                     f'replay_buffer_kwargs={{"n_steps": {self.n_steps}, "gamma": {self.gamma}}} to a n-step buffer'
                 )
             self.replay_buffer_class = hybrid_buffer_class(self.replay_buffer_class)
+        if self.replay_buffer is None and issubclass(self.replay_buffer_class, HerReplayBuffer) and self.env is None:
+            raise ValueError("HerReplayBuffer needs an environment")
 
-        if self.replay_buffer is None:
-            replay_buffer_kwargs = self.replay_buffer_kwargs.copy()
-            if issubclass(self.replay_buffer_class, HerReplayBuffer):
-                if self.env is None:
-                    raise ValueError("HerReplayBuffer needs an environment")
-                replay_buffer_kwargs["env"] = self.env
-            self.replay_buffer = self.replay_buffer_class(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                device=self.device,
-                n_envs=self.n_envs,
-                optimize_memory_usage=self.optimize_memory_usage,
-                **replay_buffer_kwargs,
-            )
-
-        self.policy = self.policy_class(  # type: ignore[assignment]
-            self.observation_space, self.action_space, self.lr_schedule, **self._policy_construction_kwargs()
-        )
-        self.policy = self.policy.to(self.device)
-        self._convert_train_freq()
+    def _setup_model(self) -> None:
+        # Built once, here, and handed down: the policy takes the form, the actor and the critic its layout. Rebuilt
+        # from the saved action space on load, so a model loaded without an env acts in the env's form.
+        self.action_form = self._resolve_action_form()
+        self.layout = self.action_form.layout
+        self.action_parameter_sizes = self.layout.parameter_sizes
+        self._resolve_replay_buffer_class()
+        # SB3 builds the policy from policy_kwargs; for that call they also carry the algorithm's own arguments, so
+        # that what is saved stays what the user passed (the arguments are saved as the algorithm's attributes).
+        user_policy_kwargs = self.policy_kwargs
+        self.policy_kwargs = self._policy_construction_kwargs()
+        try:
+            with warnings.catch_warnings():
+                # The class is already resolved above (and a user's custom class warned about): not SB3's case.
+                warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom", category=UserWarning)
+                super()._setup_model()
+        finally:
+            self.policy_kwargs = user_policy_kwargs
+        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
         self._create_aliases()
-        self._build_exploration_schedule()
-        self.policy.parameter_noise_std = self.policy_noise
+        self._build_schedules()
 
-    def _build_exploration_schedule(self) -> None:
-        """Epsilon over the progress of a learn() call, from the current ``exploration_*`` attributes."""
+    def _build_schedules(self) -> None:
+        """The two exploration schedules, from the current ``exploration_*`` and ``policy_noise_*`` attributes: epsilon
+        over the progress of a learn() call, the smoothing sigma over episodes (``_on_step`` advances both)."""
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        self.policy_noise_schedule = EpisodeLinearSchedule(
+            self.policy_noise_initial, self.policy_noise_final, self.policy_noise_decay_episodes
         )
 
     def _target_update_tensors(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
@@ -350,16 +354,9 @@ class TSMPDQN(OffPolicyAlgorithm):
             self.actor_target, ["running_"]
         )
 
-    def _policy_noise_at(self, episode: int) -> float:
-        if self.policy_noise_decay_episodes <= 0:
-            return self.policy_noise_final
-        fraction = min(1.0, episode / self.policy_noise_decay_episodes)
-        return self.policy_noise_initial + fraction * (self.policy_noise_final - self.policy_noise_initial)
-
     def _on_step(self) -> None:
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
-        self.policy_noise = self._policy_noise_at(self._episode_num)
-        self.policy.parameter_noise_std = self.policy_noise
+        self.policy_noise = self.policy_noise_schedule(self._episode_num)
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
         self.logger.record("rollout/policy_noise", self.policy_noise)
 
@@ -377,9 +374,12 @@ class TSMPDQN(OffPolicyAlgorithm):
     def _predict_flat(
         self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool
     ) -> tuple[list[HybridAction], bool]:
-        """The policy's flat actions, epsilon-greedy over k unless deterministic, and whether it was a batch."""
-        actions, vectorized_env = self.policy.predict_flat(observation, deterministic)
-        if deterministic or self.exploration_rate <= 0:
+        """The policy's flat actions, smoothed with the current sigma and epsilon-greedy over k unless deterministic,
+        and whether it was a batch."""
+        if deterministic:
+            return self.policy.predict_flat(observation)
+        actions, vectorized_env = self.policy.predict_flat(observation, self.policy_noise, self.noise_clip)
+        if self.exploration_rate <= 0:
             return actions, vectorized_env
         return [self._explore(a) for a in actions], vectorized_env
 
@@ -430,7 +430,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         noise_std = self.policy_noise if self.smooth_actor_loss else 0.0
         parameters = self.actor(observations)
         if self.parameter_bounding == "tanh":
-            smoothed = self.policy.smooth(parameters.detach(), noise_std, clip=False)
+            smoothed = self.policy.smooth(parameters.detach(), noise_std, self.noise_clip, clip=False)
             q_value, grad = self.critic.q1_parameter_gradient(observations, smoothed.clamp(-1.0, 1.0))
             # The smoothing clip to [-1, 1] passes the gradient only where it did not bind (as autograd's clamp).
             grad = grad * ((smoothed >= -1.0) & (smoothed <= 1.0))
@@ -438,7 +438,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         # Inverting gradients: take dQ/dx at the unclipped output, then scale it by the room left to the
         # bound it points at (negative past the bound), so that x is pushed back rather than clipped.
         q_value, grad = self.critic.q1_parameter_gradient(
-            observations, self.policy.smooth(parameters.detach(), noise_std, clip=False)
+            observations, self.policy.smooth(parameters.detach(), noise_std, self.noise_clip, clip=False)
         )
         bounded = parameters.detach()
         grad = th.where(grad > 0, grad * (1.0 - bounded) / 2.0, grad * (bounded + 1.0) / 2.0)
@@ -450,7 +450,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         self, rewards: th.Tensor, dones: th.Tensor, next_observations: Any, discounts: th.Tensor | float, noise_std: float
     ) -> th.Tensor:
         """Clipped double-Q target ``r + discount (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))``, shape (B, 1)."""
-        next_parameters = self.policy.smooth(self.actor_target(next_observations), noise_std)
+        next_parameters = self.policy.smooth(self.actor_target(next_observations), noise_std, self.noise_clip)
         # The max over k is taken inside each target network (n, B, K), then the minimum across networks.
         next_q = self.critic_target(next_observations, next_parameters).amax(dim=2).amin(dim=0).unsqueeze(1)
         return rewards + (1 - dones) * discounts * next_q
@@ -578,6 +578,8 @@ class TSMPDQN(OffPolicyAlgorithm):
             "_batch_norm_stats_target",
             "_compiled_q_target",
             "_train_tensors",
+            # Rebuilt by _setup_model from the saved policy_noise_* attributes.
+            "policy_noise_schedule",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
