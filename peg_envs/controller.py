@@ -35,6 +35,8 @@ from peg_envs.rotations import quat_angle, quat_conj, quat_mul
 #: default external force (N) and torque (N m) that stop any primitive, far above the 5 N f_lim bound
 SAFETY_FORCE = 30.0
 SAFETY_TORQUE = 3.0
+#: default largest tilt of the tool from vertical (rad)
+MAX_TILT = math.radians(20.0)
 #: how the detail of a ``"fault"`` exit on a NaN or infinite reading from the robot begins
 NON_FINITE = "non-finite reading from the robot"
 _STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
@@ -57,7 +59,7 @@ class Workspace:
 
     low: np.ndarray
     high: np.ndarray
-    max_tilt: float = math.radians(20.0)
+    max_tilt: float = MAX_TILT
     _bounds: tuple[float, ...] = field(init=False, repr=False, compare=False)
     _min_cos_tilt: float = field(init=False, repr=False, compare=False)
 

@@ -283,7 +283,7 @@ class DiscreteScriptedPolicy:
 
 class VelocityScriptedPolicy:
     """A policy that knows the true hole pose and acts only through the velocity-control twist
-    (:class:`~peg_envs.wrappers.PegVelocityEnv`): a proportional controller that turns the peg to the hole's
+    (:class:`~peg_envs.velocity.PegVelocityEnv`): a proportional controller that turns the peg to the hole's
     orientation and moves it above the hole's axis, then pushes it straight down while keeping it there.
 
     The action is the env's: ``(vx, vy, vz)`` in units of ``v_max`` and ``(wx, wy, wz)`` in units of
@@ -299,9 +299,9 @@ class VelocityScriptedPolicy:
     :param angle_tolerance: orientation error under which the peg goes down (rad)
     """
 
-    def __init__(self, shape: PegShape, *, v_max: float = 0.005, w_max: float = 0.1, step_duration: float = 0.3,
-                 gain: float = 0.7, approach_height: float = 0.002, position_tolerance: float = 2e-4,
-                 angle_tolerance: float = math.radians(0.3)) -> None:
+    def __init__(self, shape: PegShape, *, v_max: float = PrimitiveConfig.v_max, w_max: float = PrimitiveConfig.w_max,
+                 step_duration: float = 0.3, gain: float = 0.7, approach_height: float = 0.002,
+                 position_tolerance: float = 2e-4, angle_tolerance: float = math.radians(0.3)) -> None:
         self.shape = shape
         self.v_max = v_max
         self.w_max = w_max
@@ -325,7 +325,7 @@ class VelocityScriptedPolicy:
 
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> VelocityScriptedPolicy:
-        """The policy for a :class:`~peg_envs.wrappers.PegVelocityEnv` (possibly wrapped)."""
+        """The policy for a :class:`~peg_envs.velocity.PegVelocityEnv` (possibly wrapped)."""
         u = env.unwrapped
         return cls(u.peg_shape, v_max=u.primitive_config.v_max, w_max=u.primitive_config.w_max,
                    step_duration=u.step_duration, **kwargs)

@@ -37,7 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from peg_envs.checks import check_number, check_vector
-from peg_envs.controller import SAFETY_FORCE, SAFETY_TORQUE, PrimitiveResult, Workspace
+from peg_envs.controller import MAX_TILT, SAFETY_FORCE, SAFETY_TORQUE, PrimitiveResult, Workspace
 from peg_envs.geometry import HOLE_DEPTH
 from peg_envs.robots.base import ToolState
 from peg_envs.rotations import quat_mul, quat_rotate, quat_rotate_rows, quat_to_rotvec, yaw_quat
@@ -143,7 +143,7 @@ class PegTask:
     workspace_half_width: float = 0.06
     workspace_height: float = 0.06
     workspace_depth: float = 0.04
-    max_tilt: float = math.radians(20.0)
+    max_tilt: float = MAX_TILT
     safety_force: float = SAFETY_FORCE
     safety_torque: float = SAFETY_TORQUE
     success_reward_to_go: bool = True
