@@ -1,4 +1,4 @@
-# RL Zoo hyperparameters of SB3's SAC on the continuous velocity-control baseline (peg_envs.wrappers.PegVelocityEnv:
+# RL Zoo hyperparameters of SB3's SAC on the continuous velocity-control baseline (peg_envs.velocity.PegVelocityEnv:
 # a 6-D twist held 0.3 s per step; see docs/peg_envs.md, "Baselines").
 # The paper's values: two ReLU layers of 128 (actor and critics), batch size 128, replay memory 10,000,
 # gamma 0.95. Elsewhere SB3's SAC defaults (learning rate 3e-4, tau 0.005, automatic entropy coefficient,

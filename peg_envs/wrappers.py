@@ -132,11 +132,17 @@ def discrete_primitive_specs(translation_axes: str = "xy", rotation_axes: str = 
 class DiscretePrimitives(gym.ActionWrapper):
     """The discrete-primitive baseline (Vuong et al.): a ``Discrete(52)`` action over a peg-in-hole env.
 
-    Observation, reward, termination, truncation (after ``max_primitives`` primitives) and info are the
-    wrapped env's; see :class:`~peg_envs.peg_in_hole.PegInHoleEnv`.
+    ## Description
 
-    **Action space** ``Discrete(52)`` by default, in the order of :func:`discrete_primitive_specs`
-    (:attr:`specs` lists them, ``str(spec)`` names one):
+    The paper's discrete baseline: each action is one primitive with fixed parameters, drawn from a table of
+    directions, speeds and force limits, run by the wrapped env's controller. The registered
+    ``Peg<Task>Discrete-v0`` ids are this wrapper around :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, built by
+    :func:`make_discrete_env`.
+
+    ## Action Space
+
+    ``Discrete(52)`` by default, in the order of :func:`discrete_primitive_specs` (:attr:`specs` lists them,
+    ``str(spec)`` names one):
 
     =======  ===========  ==============  ===============  ===============
     actions  primitive    direction       speed            f_lim (N)
@@ -156,6 +162,13 @@ class DiscretePrimitives(gym.ActionWrapper):
     The contact preload a stop keeps is a robot option (``MujocoRobot(stop_keeps_preload=True)``), which
     :func:`make_discrete_env` (the registered ids) turns on; see docs/peg_envs.md, "Baselines".
 
+    ## Observation Space, Rewards, Starting State, Episode End
+
+    The wrapped env's (see :class:`~peg_envs.peg_in_hole.PegInHoleEnv`): the same observation, reward, reset draw,
+    termination and truncation after ``max_primitives`` primitives, and ``info``.
+
+    ## Arguments
+
     :param env: a :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, possibly wrapped
     :param translation_axes: axes translated along, both signs each
     :param rotation_axes: axes rotated about, both signs each
@@ -163,6 +176,12 @@ class DiscretePrimitives(gym.ActionWrapper):
     :param force_limits: force limits (N); ``math.inf`` for none
     :param scale_timeout: divide each primitive's time-out by its speed, so that every free translation moves
         the full 25 mm (the earlier reading, which leaves only a 25 mm lattice); default ``False``
+
+    ## Version History
+
+    * v0: 52 primitives (the paper's 48 + 4), the env's time-out (a 5 mm lattice) and, in the registered ids, the
+      stop that keeps the contact preload (issue 16; ``scale_timeout=True`` and ``keep_preload=False`` give the
+      earlier interface).
     """
 
     def __init__(self, env: gym.Env, *, translation_axes: str = "xy", rotation_axes: str = "z",
