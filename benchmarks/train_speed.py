@@ -9,7 +9,13 @@ Two cores for one run: ``--n-envs 2`` steps two envs in two processes (SubprocVe
 ``--gradient-steps`` sets the gradient steps per vectorised step (default: as many as primitives collected, so
 that the updates per primitive stay those of the one-env run).
 
-    python benchmarks/train_speed.py [--primitives 30000] [--seed 0] [--n-envs 1] [--threads 1]
+``--overlap thread process`` (either or both) first runs the plain loop, then the same run with
+``overlap_env_steps=True`` in each way (``thread``: a DummyVecEnv stepped by a background thread; ``process``: a
+SubprocVecEnv), and prints one JSON line per run and a last one with each run's speed-up over the plain one. Every
+line also splits a primitive's time: ``env_ms`` (the env's own ``step``, timed where it runs) and ``train_ms``
+(``model.train``, timed in the learner); overlapped, the two overlap and each includes its waits for the GIL.
+
+    python benchmarks/train_speed.py [--primitives 30000] [--seed 0] [--n-envs 1] [--threads 1] [--overlap thread process]
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -60,27 +67,59 @@ def success_rate(model: TSMPDQN, env_kwargs: dict[str, Any]) -> float:
     return successes / len(EVAL_SEEDS)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--primitives", type=int, default=30_000, help="training budget (primitives)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--n-envs", type=int, default=1, help="envs stepped in parallel processes (1: no VecEnv processes)")
-    parser.add_argument("--gradient-steps", type=int, default=-1, help="per vectorised step; -1: one per primitive collected")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+class StepTimer(gym.Wrapper):
+    """Times the env's own ``step`` where it runs (in a SubprocVecEnv's worker too) and hands the time on in info."""
 
+    def step(self, action: Any) -> Any:
+        start = time.perf_counter()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["env_step_s"] = time.perf_counter() - start
+        return obs, reward, terminated, truncated, info
+
+
+class EnvTime(BaseCallback):
+    """Sums ``info["env_step_s"]`` over the run."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.total = 0.0
+
+    def _on_step(self) -> bool:
+        self.total += sum(info.get("env_step_s", 0.0) for info in self.locals["infos"])
+        return True
+
+
+def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
+    """One training run and its evaluation; ``overlap``: ``None`` (the plain loop), ``"thread"`` or ``"process"``."""
     kwargs, env_kwargs = shipped_hyperparams(ENV_ID)
-    vec_cls = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
-    env = make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls)
+    subprocesses = overlap == "process" or (overlap is None and args.n_envs > 1)
+    vec_cls = SubprocVecEnv if subprocesses else DummyVecEnv
+    env = make_vec_env(
+        ENV_ID, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls, wrapper_class=StepTimer
+    )
+    # Passed only when asked for, so that the script also runs older trees (PYTHONPATH=<0.1.0 checkout>).
+    if overlap is not None:
+        kwargs["overlap_env_steps"] = True
     model = TSMPDQN("MlpPolicy", env, seed=args.seed, gradient_steps=args.gradient_steps, **kwargs)
+    train_time = [0.0]
+    train = model.train
+
+    def timed_train(gradient_steps: int, batch_size: int = 128) -> None:
+        start = time.perf_counter()
+        train(gradient_steps, batch_size)
+        train_time[0] += time.perf_counter() - start
+
+    model.train = timed_train  # type: ignore[method-assign]
+    env_time = EnvTime()
     start = time.perf_counter()
-    model.learn(args.primitives)
+    model.learn(args.primitives, callback=env_time)
     wall = time.perf_counter() - start
     env.close()
     rate = success_rate(model, env_kwargs)
-    print(json.dumps({
+    return {
         "source": str(Path(sb3_hybrid.__file__).parent.parent),
+        "overlap": overlap,
+        "vec_env": vec_cls.__name__,
         "primitives": args.primitives,
         "seed": args.seed,
         "n_envs": args.n_envs,
@@ -88,10 +127,46 @@ def main() -> None:
         "threads": args.threads,
         "wall_s": round(wall, 1),
         "primitives_per_s": round(args.primitives / wall, 1),
+        "env_ms": round(1e3 * env_time.total / model.num_timesteps, 3),
+        "train_ms": round(1e3 * train_time[0] / model.num_timesteps, 3),
         "gradient_steps_done": int(model._n_updates),
         "success_rate_100": rate,
         "numpy": np.__version__,
-    }))
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--primitives", type=int, default=30_000, help="training budget (primitives)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-envs", type=int, default=1, help="envs stepped in parallel processes (1: no VecEnv processes)")
+    parser.add_argument("--gradient-steps", type=int, default=-1, help="per vectorised step; -1: one per primitive collected")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument(
+        "--overlap",
+        nargs="*",
+        choices=("thread", "process"),
+        default=[],
+        help="also run overlap_env_steps=True this way (after a plain run) and print the speed-ups",
+    )
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+
+    if "overlap_env_steps" not in inspect.signature(TSMPDQN.__init__).parameters and args.overlap:
+        parser.error("the TSMPDQN imported has no overlap_env_steps")
+    plain = run(args, None)
+    print(json.dumps(plain), flush=True)
+    summary: dict[str, Any] = {}
+    for mode in args.overlap:
+        result = run(args, mode)
+        print(json.dumps(result), flush=True)
+        summary[mode] = {
+            "speed_up": round(plain["wall_s"] / result["wall_s"], 3),
+            "success_rate_100": result["success_rate_100"],
+            "plain_success_rate_100": plain["success_rate_100"],
+        }
+    if summary:
+        print(json.dumps({"overlap_vs_plain": summary}))
 
 
 if __name__ == "__main__":

@@ -10,11 +10,14 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, get_parameters_by_name, update_learning_rate
+from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_hybrid.common.buffers import (
@@ -25,6 +28,7 @@ from sb3_hybrid.common.buffers import (
     hybrid_buffer_class,
     split_buffer_actions,
 )
+from sb3_hybrid.common.overlap import EnvStepRunner, check_overlap_settings, collect_rollouts_overlapped
 from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor, upgrade_critic_optimizer_state
 from sb3_hybrid.common.spaces import (
     LAYOUT_ATTRIBUTE,
@@ -124,6 +128,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         actor's hand-written backward passes) through :func:`torch.compile`; the first ``train`` call compiles it
         (about 15 s on 2 CPU cores, and a C++ compiler is needed on CPU), which pays only in long runs; see the
         README's benchmark section for what it gains
+    :param overlap_env_steps: run each env step concurrently with the gradient steps that follow it (in the env's
+        process with a SubprocVecEnv, else in a background thread), so they sample the replay buffer one transition
+        behind; needs ``train_freq`` in steps; see :mod:`sb3_hybrid.common.overlap`
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
@@ -180,6 +187,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         fine_tune_actor_steps: int = 0,
         compile_updates: bool = False,
+        overlap_env_steps: bool = False,
         _init_setup_model: bool = True,
     ):
         super().__init__(
@@ -235,6 +243,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.fine_tune_actor_steps = fine_tune_actor_steps
         self.compile_updates = compile_updates
         self._compiled_q_target: Any = None
+        self.overlap_env_steps = overlap_env_steps
+        self._overlap_runner: EnvStepRunner | None = None
+        #: set by an overlapped rollout whose gradient steps already ran, so that learn()'s own train call is skipped
+        self._overlap_trained = False
         #: ``num_timesteps`` after which a fine-tuning run unfreezes the critics (``None``: no such run pending);
         #: saved with the model, so that a run saved in its actor-only phase resumes correctly
         self._critics_unfreeze_at: int | None = None
@@ -310,6 +322,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
         self._create_aliases()
         self._build_schedules()
+        if self.overlap_env_steps:
+            check_overlap_settings(self.train_freq)
 
     def _build_schedules(self) -> None:
         """The two exploration schedules, from the current ``exploration_*`` and ``policy_noise_*`` attributes: epsilon
@@ -455,7 +469,42 @@ class TSMPDQN(OffPolicyAlgorithm):
         next_q = self.critic_target(next_observations, next_parameters).amax(dim=2).amin(dim=0).unsqueeze(1)
         return rewards + (1 - dones) * discounts * next_q
 
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        self._overlap_trained = False
+        if not self.overlap_env_steps:
+            return super().collect_rollouts(
+                env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+            )
+        runner = self._overlap_runner
+        if runner is None or runner.env is not env:
+            if runner is not None:
+                runner.close()
+            runner = self._overlap_runner = EnvStepRunner(env)
+        rollout, self._overlap_trained = collect_rollouts_overlapped(
+            self, runner, env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
+        return rollout
+
+    def _close_overlap(self) -> None:
+        self._overlap_trained = False
+        runner, self._overlap_runner = getattr(self, "_overlap_runner", None), None
+        if runner is not None:
+            runner.close()
+
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        if self._overlap_trained:
+            # learn()'s call after an overlapped rollout, whose gradient steps ran during its last env step.
+            self._overlap_trained = False
+            return
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.critic.optimizer])
         actor_learning_rate = self.actor_lr_schedule(self._current_progress_remaining)
@@ -543,14 +592,20 @@ class TSMPDQN(OffPolicyAlgorithm):
                 reset_num_timesteps=reset_num_timesteps,
                 progress_bar=progress_bar,
             )
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=with_critics_unfreeze(self, callback, reset_num_timesteps),
-            log_interval=log_interval,
-            tb_log_name=tb_log_name or type(self).__name__,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        if self.overlap_env_steps:
+            check_overlap_settings(self.train_freq)
+        try:
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=with_critics_unfreeze(self, callback, reset_num_timesteps),
+                log_interval=log_interval,
+                tb_log_name=tb_log_name or type(self).__name__,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+        finally:
+            # No thread outlives the run, and a stopped run leaves no skip for a later train() call.
+            self._close_overlap()
 
     def set_parameters(
         self,
@@ -578,6 +633,8 @@ class TSMPDQN(OffPolicyAlgorithm):
             "_batch_norm_stats_target",
             "_compiled_q_target",
             "_train_tensors",
+            "_overlap_runner",
+            "_overlap_trained",
             # Rebuilt by _setup_model from the saved policy_noise_* attributes.
             "policy_noise_schedule",
         ]
