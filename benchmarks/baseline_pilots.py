@@ -50,6 +50,15 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "scaled_lr_1e-4": {"learning_rate": 1e-4, "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
         "scaled_hard_target": {"tau": 1.0, "target_update_interval": 500,
                                "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
+    },
+    "tsmpdqn": {
+        "shipped": {},
+        # The env's reward to go on success (reward x (1 + steps left)) is what hovering at the goal until the
+        # truncation would earn; SB3's buffers bootstrap through a truncation instead, which values hovering near the
+        # goal at r / (1 - gamma) (about 1e4 three millimetres short), more than a success is worth at H = 10.
+        # Treating the truncation as terminal makes the learner's targets agree with the reward's reading.
+        "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
     },
     "continuous": {
         "shipped": {},
