@@ -68,11 +68,11 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
 
 RUN_COLUMNS = ("method", "variant", "seed", "horizon", "trials", "success_rate", "mean_steps", "train_steps",
                "best_curve_success", "final_curve_success", "wall_s", "overrides")
-CURVE_COLUMNS = ("method", "variant", "seed", "train_steps", "primitive_equivalent", "success_rate")
+CURVE_COLUMNS = ("method", "horizon", "variant", "seed", "train_steps", "primitive_equivalent", "success_rate")
 
 
 def _run_key(row: dict[str, str]) -> tuple[str, ...]:
-    return (row["method"], row["variant"], row["seed"])
+    return (row["method"], row["horizon"], row["variant"], row["seed"])
 
 
 def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, horizon: int) -> dict[str, Any]:
@@ -103,11 +103,12 @@ def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, ho
            "train_steps": model.num_timesteps, "best_curve_success": f"{max(rates):.4f}",
            "final_curve_success": f"{rates[-1]:.4f}", "wall_s": f"{time.perf_counter() - start:.1f}",
            "overrides": repr(overrides)}
-    curve_rows = [{"method": method, "variant": variant, "seed": seed, "train_steps": r["train_primitives"],
-                   "primitive_equivalent": r["primitive_equivalent"], "success_rate": r["success_rate"]} for r in curve]
+    curve_rows = [{"method": method, "horizon": horizon, "variant": variant, "seed": seed,
+                   "train_steps": r["train_primitives"], "primitive_equivalent": r["primitive_equivalent"],
+                   "success_rate": r["success_rate"]} for r in curve]
     with table.results_lock(settings):
         table.replace_rows(settings.results_dir / "pilot_curves.csv", CURVE_COLUMNS, curve_rows,
-                           lambda r: (r["method"], r["variant"], r["seed"]))
+                           lambda r: (r["method"], r.get("horizon") or "20", r["variant"], r["seed"]))
         table.replace_rows(settings.results_dir / "pilots.csv", RUN_COLUMNS, [row], _run_key)
     return row
 
@@ -125,20 +126,20 @@ def _worker(method: str, variant: str, seed: int, settings: table.Settings, hori
 def report(results: Path = RESULTS) -> str:
     rows = table.read_csv(results / "pilots.csv")
     curves = table.read_csv(results / "pilot_curves.csv")
-    lines = ["| method | variant | seeds | final success (100 trials), per seed | mean | curve (mean of seeds, every 2,500) |",
-             "|---|---|---|---|---|---|"]
-    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    lines = ["| method | H | variant | seeds | final success (100 trials) per seed | mean "
+             "| curve (mean of seeds, per 2,500) |", "|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, str, str], list[dict[str, str]]] = {}
     for row in rows:
-        groups.setdefault((row["method"], row["variant"]), []).append(row)
-    for (method, variant), group in groups.items():
+        groups.setdefault((row["method"], row["horizon"], row["variant"]), []).append(row)
+    for (method, horizon, variant), group in groups.items():
         group.sort(key=lambda r: int(r["seed"]))
         finals = [float(r["success_rate"]) for r in group]
         by_step: dict[int, list[float]] = {}
         for r in curves:
-            if r["method"] == method and r["variant"] == variant:
+            if r["method"] == method and (r.get("horizon") or "20") == horizon and r["variant"] == variant:
                 by_step.setdefault(int(r["train_steps"]), []).append(float(r["success_rate"]))
         curve = " ".join(f"{100 * np.mean(v):.0f}" for _, v in sorted(by_step.items()))
-        lines.append(f"| {method} | {variant} | {', '.join(r['seed'] for r in group)} | "
+        lines.append(f"| {method} | {horizon} | {variant} | {', '.join(r['seed'] for r in group)} | "
                      f"{', '.join(f'{100 * f:.0f}%' for f in finals)} | {100 * np.mean(finals):.1f}% | {curve} |")
     return "\n".join(lines)
 
@@ -173,7 +174,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"seeds {reserved} train the paper table; pilots tune on other seeds (e.g. 100 and up)")
     settings = table.Settings(args.results_dir, args.budget, 100, 2_500, 20, 0, 0)
     done = {_run_key(r) for r in table.read_csv(args.results_dir / "pilots.csv")}
-    todo = [(args.method, v, s) for v in args.variants for s in args.seeds if (args.method, v, str(s)) not in done]
+    todo = [(args.method, v, s) for v in args.variants for s in args.seeds
+            if (args.method, str(args.horizon), v, str(s)) not in done]
     print(f"{len(todo)} pilot runs to do ({len(done)} done before)", flush=True)
     with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = {pool.submit(_worker, m, v, s, settings, args.horizon): (m, v, s) for m, v, s in todo}
