@@ -23,6 +23,13 @@ PegSquareVelocity-v0: &peg-velocity
     max_primitives: 20
   # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  # The truncation after max_primitives ends the episode: the reward to go on success (docs/peg_envs.md) pays what
+  # staying at the goal until then would earn, which is only right if nothing is earned after it. SB3's buffers
+  # bootstrap through a truncation by default, and then hovering 3 mm short of the goal is worth about
+  # 500 / (1 - 0.95) = 1e4, more than a success at H = 10 (TS-MP-DQN's H = 10 runs learned to stall: 0-11%
+  # success; with this line 76% and 87%, benchmarks/baseline_pilots.py, tuning seeds 100-101).
+  replay_buffer_kwargs:
+    handle_timeout_termination: false
 
 PegTriangleVelocity-v0:
   <<: *peg-velocity
