@@ -10,8 +10,9 @@ Usage::
     python examples/train_peg_square.py --quick         # 300 primitives and 3 evaluation episodes (seconds)
     python examples/train_peg_square.py --primitives 200000 --save tsmpdqn_peg_square   # the yml's full budget
 
-``benchmarks/train_speed.py`` (the same setup, 30,000 primitives, seed 0, one thread) took 252 s on the
-development machine and reached 88% deterministic success on 100 episodes.
+``benchmarks/train_speed.py`` (the same setup, 30,000 primitives, seed 0, one thread) took 201-252 s on the
+development machine and reached 88% deterministic success on 100 episodes (measured before the truncation was
+made terminal for the learner).
 """
 
 from __future__ import annotations
@@ -44,7 +45,9 @@ def main() -> None:
     th.set_num_threads(1)  # small networks: more threads only contend for the cores the simulation needs
 
     env = gym.make(ENV_ID, max_primitives=20)
-    model = TSMPDQN("MlpPolicy", env, seed=args.seed)
+    # The truncation after 20 primitives ends the episode for the learner too, as the env's reward to go on success
+    # assumes (docs/peg_envs.md, "Reward to go"); hyperparams/tsmpdqn.yml sets the same.
+    model = TSMPDQN("MlpPolicy", env, seed=args.seed, replay_buffer_kwargs=dict(handle_timeout_termination=False))
     start = time.perf_counter()
     model.learn(args.primitives, progress_bar=True)
     print(f"trained {args.primitives} primitives in {time.perf_counter() - start:.0f} s")
