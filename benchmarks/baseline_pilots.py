@@ -85,12 +85,9 @@ def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, ho
     curve: list[dict[str, Any]] = []
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"pilot_{method}_{variant}_{seed}_") as work:
-        env = table.make_venv(setup, spec.env_id("square"), setup.n_envs, seed, evaluation=False, monitor_dir=work)
-        hyperparams = setup.manager._preprocess_action_noise(dict(setup.hyperparams), setup.saved_hyperparams, env)
-        model = setup.algo_class(env=env, seed=seed, verbose=0, device="cpu", **hyperparams)
         curve_seeds = range(PILOT_CURVE_SEED_BASE, PILOT_CURVE_SEED_BASE + settings.curve_episodes)
-        model.learn(settings.steps(spec, settings.budget),
-                    callback=[table._curve_callback(spec, cell, settings, setup, curve, seeds=curve_seeds), *setup.callbacks])
+        model, env = table.train_on_square(setup, spec, seed, settings.steps(spec, settings.budget),
+                                           table._curve_callback(spec, cell, settings, setup, curve, seeds=curve_seeds), work)
         venv = table.make_venv(setup, spec.env_id("square"), 1, None, evaluation=True)
         if setup.normalize:
             table._sync_normalization(model.get_env(), venv)

@@ -498,6 +498,16 @@ def _eval_seeds(settings: Settings) -> range:
     return range(EVAL_SEED_BASE, EVAL_SEED_BASE + settings.trials)
 
 
+def train_on_square(setup: ZooSetup, spec: Method, seed: int, steps: int, curve: Any, monitor_dir: str) -> tuple[Any, Any]:
+    """Build the model from ``setup`` on the square's training env and train it ``steps`` env steps with the curve
+    callback and the file's callbacks; returns (model, training env)."""
+    env = make_venv(setup, spec.env_id("square"), setup.n_envs, seed, evaluation=False, monitor_dir=monitor_dir)
+    hyperparams = setup.manager._preprocess_action_noise(dict(setup.hyperparams), setup.saved_hyperparams, env)
+    model = setup.algo_class(env=env, seed=seed, verbose=0, device="cpu", **hyperparams)
+    model.learn(steps, callback=[curve, *setup.callbacks])
+    return model, env
+
+
 def train_cell(cell: Cell, settings: Settings) -> list[dict[str, Any]]:
     """Train on the square, save the model, evaluate on the three shapes; write the curve and table rows."""
     spec = cell.spec
@@ -510,10 +520,8 @@ def train_cell(cell: Cell, settings: Settings) -> list[dict[str, Any]]:
     _clean_stale_tmp(settings.models_dir, cell.name)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"paper_table_{cell.name}_") as work:
-        env = make_venv(setup, spec.env_id("square"), setup.n_envs, cell.seed, evaluation=False, monitor_dir=work)
-        hyperparams = setup.manager._preprocess_action_noise(dict(setup.hyperparams), setup.saved_hyperparams, env)
-        model = setup.algo_class(env=env, seed=cell.seed, verbose=0, device="cpu", **hyperparams)
-        model.learn(steps, callback=[_curve_callback(spec, cell, settings, setup, curve_rows), *setup.callbacks])
+        model, env = train_on_square(setup, spec, cell.seed, steps, _curve_callback(spec, cell, settings, setup, curve_rows),
+                                     work)
         train_wall = time.perf_counter() - start
         save_model_atomic(model, model_path)
         rows = []
