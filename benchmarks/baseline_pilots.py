@@ -63,6 +63,13 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "continuous": {
         "shipped": {},
         "scaled": {"env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        # The paper's gamma 0.95 and memory of 10,000 are per primitive; a velocity step lasts 0.3 s of the
+        # 2.55 s a primitive takes on average (paper_table.py --calibrate), so the same discount per second of
+        # robot time is 0.95 ** (0.3 / 2.55) = 0.994 per step and the same memory is 85,000 steps. At 0.95 per
+        # step SAC looks 20 steps (3 cm at full speed) ahead, less than the distance from the reset to the hole.
+        "time_matched": {"gamma": 0.994, "buffer_size": 85_000},
+        "time_matched_scaled": {"gamma": 0.994, "buffer_size": 85_000,
+                                "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
     },
 }
 
