@@ -12,7 +12,9 @@ evaluation episodes use their own seeds (PILOT_CURVE_SEED_BASE, PILOT_EVAL_SEED_
 table's curve and trial seeds, so nothing chosen here is chosen on the table's evaluation.
 
 Results go to ``results/baselines/pilot_curves.csv`` and ``results/baselines/pilots.csv`` (one row per run);
-a run whose row exists is skipped, so the command resumes.
+a run whose row exists is skipped, so the command resumes. ``--report`` (and every run) also draws
+``results/baselines/pilot_curves.png``: one panel per method and horizon, one curve per variant (the mean over
+its seeds, the band their range), so a variant's curve stands beside the shipped file's.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import contextlib
+import io
 import sys
 import tempfile
 import time
@@ -148,6 +151,45 @@ def report(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+def write_figure(results: Path = RESULTS) -> Path | None:
+    """Draw the pilots' learning curves, one panel per method and horizon; returns the path (None: no curves)."""
+    curves = table.read_csv(results / "pilot_curves.csv")
+    panels: dict[tuple[str, str], dict[str, dict[float, list[float]]]] = {}
+    for r in curves:
+        variants = panels.setdefault((r["method"], r.get("horizon") or "20"), {})
+        # continuous points fall on one primitive-equivalent grid for every seed; round away float noise
+        variants.setdefault(r["variant"], {}).setdefault(round(float(r["primitive_equivalent"])), []).append(
+            100 * float(r["success_rate"]))
+    if not panels:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = sorted(panels, key=lambda k: (list(VARIANTS).index(k[0]) if k[0] in VARIANTS else len(VARIANTS), int(k[1])))
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.6 * len(keys), 4), sharey=True, squeeze=False)
+    for ax, (method, horizon) in zip(axes[0], keys):
+        for variant, by_x in panels[(method, horizon)].items():
+            xs = sorted(by_x)
+            means = [np.mean(by_x[x]) for x in xs]
+            n = max(len(v) for v in by_x.values())
+            line, = ax.plot(xs, means, "-" if variant == "shipped" else "--", label=f"{variant} ({n} seed{'s' * (n > 1)})")
+            ax.fill_between(xs, [min(by_x[x]) for x in xs], [max(by_x[x]) for x in xs], color=line.get_color(), alpha=0.15)
+        ax.set_title(f"{table.METHODS[method].label if method in table.METHODS else method}, H = {horizon}")
+        ax.set_xlabel("training primitives (or their robot time)")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper left", fontsize=7)
+    axes[0][0].set_ylabel("deterministic success on the square (%)")
+    path = results / "pilot_curves.png"
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    table._atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None,
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -169,6 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.report:
         print(report(args.results_dir))
+        print(f"wrote {write_figure(args.results_dir)}")
         return 0
     unknown = [v for v in args.variants if v not in VARIANTS[args.method]]
     if unknown:
@@ -189,6 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except Exception as error:  # one failed pilot must not stop the others
                 print(f"{futures[future]}: failed: {type(error).__name__}: {error}", flush=True)
     print(report(args.results_dir))
+    print(f"wrote {write_figure(args.results_dir)}")
     return 0
 
 

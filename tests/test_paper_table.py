@@ -206,3 +206,21 @@ def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
     assert pt.cell_status(cell, settings, done_keys, set(), "") == "todo"  # a rerun trains it again
     assert "killed in the evaluation" in (results / "logs" / "mpdqn_H10_seed0.log").read_text()
     assert not [p for p in results.rglob("*") if ".tmp-" in p.name]
+
+
+def test_pilot_report_draws_one_panel_per_method_and_horizon(tmp_path):
+    pilots = subprocess.run([sys.executable, str(REPO / "benchmarks" / "baseline_pilots.py"), "--report",
+                             "--results-dir", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert pilots.returncode == 0, pilots.stderr
+    assert "wrote None" in pilots.stdout and not (tmp_path / "pilot_curves.png").exists()
+    columns = "method,horizon,variant,seed,train_steps,primitive_equivalent,success_rate\n"
+    rows = [f"{m},{h},{v},{s},{x},{x}.0,{r}\n" for m, h in (("discrete", 20), ("tsmpdqn", 10)) for v in ("shipped", "other")
+            for s in (100, 101) for x, r in ((0, 0.0), (2500, 0.5))]
+    (tmp_path / "pilot_curves.csv").write_text(columns + "".join(rows))
+    pilots = subprocess.run([sys.executable, str(REPO / "benchmarks" / "baseline_pilots.py"), "--report",
+                             "--results-dir", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert pilots.returncode == 0, pilots.stderr
+    import matplotlib.image
+
+    image = matplotlib.image.imread(tmp_path / "pilot_curves.png")
+    assert image.shape[1] > 1.6 * image.shape[0]  # two panels side by side, each about as tall as wide
