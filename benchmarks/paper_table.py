@@ -5,6 +5,7 @@
     python benchmarks/paper_table.py --only method=tsmpdqn,horizon=20 --jobs 2
     python benchmarks/paper_table.py --report             # rewrite results/paper_table.md and the figure
     python benchmarks/paper_table.py --calibrate          # remeasure the time constants below
+    python benchmarks/paper_table.py --reevaluate --only 'mpdqn_H20_seed0'   # rerun a committed model's trials
 
 Cells. A *training cell* ``{method}_H{horizon}_seed{seed}`` trains one model on the square from scratch,
 saves ``results/models/{cell}.zip`` and evaluates it with the deterministic policy on 100 seeded trials
@@ -1042,6 +1043,41 @@ def write_figure(settings: Settings, curves: list[dict[str, str]]) -> Path | Non
     return path
 
 
+# --- Re-evaluation ---------------------------------------------------------------------------------------------
+
+def reevaluate(cells: Sequence[Cell], settings: Settings) -> list[dict[str, Any]]:
+    """Load each selected cell's committed model and rerun its evaluation trials; returns one dict per CSV row.
+
+    Each dict holds the row's key, the CSV's success rate, the one measured now and whether they agree within
+    sampling error (two binomial standard errors of the CSV's rate over the trials, at least one trial). The
+    policy is deterministic and the trials are seeded, so on the same machine and library versions the two
+    should be equal; sampling error is what a different CPU or torch build may add.
+    """
+    _set_one_thread()
+    by_key = {_table_key(r): r for r in read_csv(settings.table_csv)}
+    results = []
+    for cell in cells:
+        model_path = settings.models_dir / f"{cell.name}.zip"
+        keys = [k for k in cell.row_keys() if k in by_key]
+        if not keys or not model_path.is_file():
+            continue
+        spec = cell.spec
+        setup = zoo_setup(spec, cell.horizon, settings)
+        model = setup.algo_class.load(model_path, device="cpu")
+        for key in keys:
+            row = by_key[key]
+            trials = int(row["trials"])
+            venv = make_venv(setup, row["eval_env"], 1, None, evaluation=True)
+            venv = _load_normalization(setup, model_path, venv)
+            rate, _ = run_trials(model, venv, range(EVAL_SEED_BASE, EVAL_SEED_BASE + trials))
+            venv.close()
+            recorded = float(row["success_rate"])
+            tolerance = max(2 * np.sqrt(recorded * (1 - recorded) / trials), 1 / trials)
+            results.append({"cell": cell.name, "eval_env": row["eval_env"], "strategy": row["strategy"], "trials": trials,
+                            "csv": recorded, "now": rate, "agrees": abs(rate - recorded) <= tolerance + 1e-9})
+    return results
+
+
 # --- Calibration -----------------------------------------------------------------------------------------------
 
 def calibrate(settings: Settings, steps: int) -> None:
@@ -1136,6 +1172,8 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--dry-run", action="store_true", help="print the plan and its estimated time; train nothing")
     mode.add_argument("--report", action="store_true", help="only rewrite paper_table.md and learning_curves.png")
     mode.add_argument("--calibrate", action="store_true", help="measure the time constants (one thread) and print them")
+    mode.add_argument("--reevaluate", action="store_true",
+                      help="rerun the trials of the selected cells' committed models and compare with their CSV rows")
     parser.add_argument("--calibrate-steps", type=_positive, default=2_000, help="timed training steps per method")
     return parser
 
@@ -1162,6 +1200,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.dry_run:
         print_plan(cells, settings, args.jobs)
         return 0
+    if args.reevaluate:
+        checked = reevaluate(cells, settings)
+        for r in checked:
+            print(f"{r['cell']:32s} {r['eval_env']:24s} {r['strategy']:9s} csv {r['csv']:.0%} now {r['now']:.0%} "
+                  f"({r['trials']} trials){'' if r['agrees'] else '  DIFFERS beyond sampling error'}")
+        if not checked:
+            print("no selected cell has both a model and CSV rows")
+        return 0 if all(r["agrees"] for r in checked) else 1
     _set_one_thread()
     failed = run_plan(cells, settings, args.jobs)
     print(f"wrote {write_report(settings)}")

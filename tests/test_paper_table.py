@@ -224,3 +224,18 @@ def test_pilot_report_draws_one_panel_per_method_and_horizon(tmp_path):
 
     image = matplotlib.image.imread(tmp_path / "pilot_curves.png")
     assert image.shape[1] > 1.6 * image.shape[0]  # two panels side by side, each about as tall as wide
+
+
+def test_committed_model_reproduces_its_csv_row():
+    """Issue 11's check: a committed model, re-evaluated on its seeded trials, gives its CSV row's success."""
+    settings = pt.Settings(pt.DEFAULT_RESULTS, 30_000, 100, 2_500, 20, 2_500, 7_500)
+    # the committed fine-tune row nearest 50%: at 0% or 100% a model or env mismatch would mostly go unseen
+    rows = [r for r in pt.read_csv(settings.table_csv) if r["strategy"] == "fine_tune"]
+    assert rows, "results/paper_table.csv has no fine-tune rows"
+    row = min(rows, key=lambda r: abs(float(r["success_rate"]) - 0.5))
+    cell = pt.Cell(row["method"], int(row["horizon"]), int(row["seed"]), "fine_tune",
+                   next(s for s in pt.SHAPES if pt.METHODS[row["method"]].env_id(s) == row["eval_env"]))
+    assert (settings.models_dir / f"{cell.name}.zip").is_file(), f"results/models/{cell.name}.zip is not committed"
+    (checked,) = pt.reevaluate([cell], settings)
+    assert checked["trials"] == int(row["trials"]) and checked["csv"] == float(row["success_rate"])
+    assert checked["agrees"], checked
