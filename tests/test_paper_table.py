@@ -239,3 +239,41 @@ def test_committed_model_reproduces_its_csv_row():
     (checked,) = pt.reevaluate([cell], settings)
     assert checked["trials"] == int(row["trials"]) and checked["csv"] == float(row["success_rate"])
     assert checked["agrees"], checked
+
+
+def test_failure_modes_tells_a_stall_from_a_moving_failure():
+    """benchmarks/failure_modes.py: a zero-force insertion ends at once and repeats (a stall); a translation
+    that runs its full travel every time fails by running out of primitives (truncated)."""
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    spec = importlib.util.spec_from_file_location("failure_modes", REPO / "benchmarks" / "failure_modes.py")
+    assert spec is not None and spec.loader is not None
+    failure_modes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(failure_modes)
+
+    class Constant:
+        def __init__(self, k: int, x: list[float]) -> None:
+            self.action = (k, np.asarray(x, dtype=np.float32))
+
+        def predict(self, obs, deterministic=True):
+            return [self.action], None
+
+    import peg_envs  # noqa: F401  (registers the ids)
+
+    venv = DummyVecEnv([lambda: gym.make("PegSquare-v0", max_primitives=6)])
+    stall = failure_modes.classify(Constant(2, [0] * 9), venv, [0, 1], stall_window=5, stall_travel=5e-4)
+    assert stall["classes"] == {"stall": 2} and stall["stall_primitives"] == {"insertion": 2}
+    # alternate +x and -x at full speed: 25 mm each way, never near the hole's bottom
+    flip = Constant(0, [1, 0, 0, 5, 0, 0, 0, 0, 0])
+    original = flip.predict
+
+    def alternating(obs, deterministic=True):
+        flip.action[1][0] *= -1
+        return original(obs, deterministic)
+
+    flip.predict = alternating  # type: ignore[method-assign]
+    moving = failure_modes.classify(flip, venv, [0], stall_window=5, stall_travel=5e-4)
+    assert moving["classes"] == {"truncated": 1} and moving["distances"][0] > 1.0
+    venv.close()
