@@ -361,7 +361,7 @@ def _curve_callback(model_spec: Method, cell: Cell, settings: Settings, setup: Z
     from stable_baselines3.common.callbacks import BaseCallback
 
     interval = settings.steps(model_spec, settings.curve_interval)
-    seeds = range(CURVE_SEED_BASE, CURVE_SEED_BASE + settings.curve_episodes) if seeds is None else seeds
+    curve_seeds: Sequence[int] = range(CURVE_SEED_BASE, CURVE_SEED_BASE + settings.curve_episodes) if seeds is None else seeds
 
     class LearningCurve(BaseCallback):
         """Deterministic success on the fixed curve seeds at step 0 and every `interval` env steps; also sums
@@ -387,7 +387,7 @@ def _curve_callback(model_spec: Method, cell: Cell, settings: Settings, setup: Z
         def _evaluate(self) -> None:
             if setup.normalize:
                 _sync_normalization(self.training_env, self.env)
-            rate, _ = run_trials(self.model, self.env, seeds)
+            rate, _ = run_trials(self.model, self.env, curve_seeds)
             rows.append({"method": cell.method, "horizon": cell.horizon, "seed": cell.seed,
                          "train_primitives": self.num_timesteps,
                          "primitive_equivalent": f"{settings.primitive_equivalent(model_spec, self.num_timesteps):.1f}",
@@ -474,7 +474,7 @@ def _table_key(row: dict[str, str]) -> tuple[str, ...]:
     return tuple(row[c] for c in ROW_KEY)
 
 
-def _curve_key(row: dict[str, str]) -> tuple[str, ...]:
+def _curve_key(row: dict[str, str]) -> tuple[str, str, str]:
     return (row["method"], row["horizon"], row["seed"])
 
 
@@ -641,8 +641,10 @@ def parse_only(terms: Sequence[str]) -> list[Callable[[Cell], bool]]:
         if not term:
             continue
         if "=" not in term:
-            predicates.append(
-                lambda cell, pattern=term: _names_extra(cell, pattern) and fnmatch.fnmatchcase(cell.name, pattern))
+            def by_name(cell: Cell, pattern: str = term) -> bool:
+                return _names_extra(cell, pattern) and fnmatch.fnmatchcase(cell.name, pattern)
+
+            predicates.append(by_name)
             continue
         conditions = []
         for part in term.split(","):
@@ -652,8 +654,10 @@ def parse_only(terms: Sequence[str]) -> list[Callable[[Cell], bool]]:
                 raise ValueError(f"--only term {term!r}: each condition is key=value with key one of {', '.join(_ONLY_KEYS)}"
                                  f" (got {part!r}); or give a glob over cell names such as 'tsmpdqn_H20_*'")
             conditions.append((key, value))
-        predicates.append(lambda cell, conds=tuple(conditions), text=term: _names_extra(cell, text) and all(
-            fnmatch.fnmatchcase(str(getattr(cell, k)), v) for k, v in conds))
+        def by_keys(cell: Cell, conds: tuple[tuple[str, str], ...] = tuple(conditions), text: str = term) -> bool:
+            return _names_extra(cell, text) and all(fnmatch.fnmatchcase(str(getattr(cell, k)), v) for k, v in conds)
+
+        predicates.append(by_keys)
     return predicates
 
 
@@ -829,7 +833,8 @@ def run_plan(cells: Sequence[Cell], settings: Settings, jobs: int) -> int:
                         cell = running.pop(future)
                         index += 1
                         try:
-                            report(cell, *future.result(), index)
+                            status, message = future.result()
+                            report(cell, status, message, index)
                         except Exception as error:  # the worker died (killed, out of memory)
                             report(cell, "failed", f"worker: {type(error).__name__}: {error}", index)
             except KeyboardInterrupt:
@@ -1087,7 +1092,8 @@ def calibrate(settings: Settings, steps: int) -> None:
 
     import peg_envs  # noqa: F401
 
-    env = gym.make("PegSquare-v0", **{HORIZON_KEYWORD: 20})
+    horizon: dict[str, Any] = {HORIZON_KEYWORD: 20}
+    env = gym.make("PegSquare-v0", **horizon)
     env.action_space.seed(0)
     env.reset(seed=0)
     durations = []
