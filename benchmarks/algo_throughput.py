@@ -147,10 +147,9 @@ def main() -> None:
     print(f"  (TD3 policy_delay=1 median {base:.1f} steps/s)")
     for width, (batched, looped) in forward_rates.items():
         ratio = statistics.median(b / lo for b, lo in zip(batched, looped, strict=True))
-        target = ""
         print(
             f"multi-pass forward, 2x{width}: batched {statistics.median(batched):7.0f}/s, loop over K "
-            f"{statistics.median(looped):7.0f}/s, ratio {ratio:.2f}x{target}"
+            f"{statistics.median(looped):7.0f}/s, ratio {ratio:.2f}x"
         )
 
 

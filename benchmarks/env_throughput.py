@@ -29,7 +29,7 @@ def main() -> None:
     args = parser.parse_args()
 
     env = gym.make("PegSquare-v0")
-    robot = env.unwrapped.robot
+    robot = env.unwrapped.robot  # type: ignore[attr-defined]
     model, data = robot.model, robot.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     before = np.empty(mujoco.mj_stateSize(model, spec))

@@ -76,6 +76,7 @@ def main() -> None:
         env=env,
     )
     try:
+        assert server.stdout is not None  # Popen(stdout=PIPE)
         line = server.stdout.readline()
         address = line.rsplit(" on ", 1)[1].split()[0]
         remote = RemoteRobot(address)

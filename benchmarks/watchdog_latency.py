@@ -169,6 +169,7 @@ def main() -> None:
         )
         results: dict[str, list[float]] = {}
         try:
+            assert server.stdout is not None  # Popen(stdout=PIPE)
             line = server.stdout.readline()
             host, port = line.rsplit(" on ", 1)[1].split()[0].rsplit(":", 1)
             for scenario in SCENARIOS:
