@@ -1,8 +1,16 @@
 """Record seeded trajectories of every registered peg id, the fixture ``tests/test_trajectory_fixture.py`` replays.
 
-Run from the repository root, only when a change of the envs' behaviour is intended::
+Run from the repository root::
 
     python tests/make_trajectory_fixture.py
+
+It writes ``tests/fixtures/peg_trajectories_<hash>.npz``, named by a hash of what it recorded. The replay test
+passes when the envs reproduce any one fixture bit for bit. Bit equality holds on one kind of CPU but not across
+kinds (NumPy's and MuJoCo's vectorised maths differ in the last bit between instruction sets, and a contact-rich
+trajectory such as PegRound-v0's turns that into a different exit a few primitives later), so there is one
+fixture per kind of CPU the suite runs on. When a change of the envs' behaviour is intended, delete the old
+fixtures and record new ones; when the suite meets a new kind of CPU with unchanged envs (the replay test's
+message says so when no fixture matches), record one there from a commit whose replay matched on a known kind.
 
 Each id runs :data:`SEEDS` episodes of at most :data:`STEPS` steps of seeded random actions (the action space
 seeded with the episode's seed); an episode that ends earlier stops there. ``PegReal-v0`` runs on the in-process
@@ -20,7 +28,9 @@ import numpy as np
 
 import peg_envs
 
-FIXTURE = Path(__file__).parent / "fixtures" / "peg_trajectories.npz"
+FIXTURE_DIR = Path(__file__).parent / "fixtures"
+#: the first fixture, recorded before the env refactor of issue 15 (its CPU kind: that of the CI runs then)
+FIXTURE = FIXTURE_DIR / "peg_trajectories.npz"
 SEEDS = (3, 11)
 STEPS = 30
 REAL_ID = "PegReal-v0"
@@ -69,14 +79,26 @@ def record(env_id: str) -> dict[str, np.ndarray]:
     return out
 
 
+def fixture_paths() -> list[Path]:
+    """Every recorded fixture, the first one first."""
+    return sorted(FIXTURE_DIR.glob("peg_trajectories*.npz"), key=lambda p: (p != FIXTURE, p.name))
+
+
 def main() -> int:
+    import hashlib
+
     arrays: dict[str, np.ndarray] = {}
     for env_id in ENV_IDS:
         arrays.update(record(env_id))
         print(env_id, [len(arrays[f"{env_id}/{seed}/reward"]) for seed in SEEDS], "steps")
-    FIXTURE.parent.mkdir(exist_ok=True)
-    np.savez_compressed(FIXTURE, **arrays)
-    print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size} bytes)")
+    digest = hashlib.sha256()
+    for key in sorted(arrays):
+        digest.update(key.encode())
+        digest.update(np.ascontiguousarray(arrays[key]).tobytes())
+    path = FIXTURE_DIR / f"peg_trajectories_{digest.hexdigest()[:12]}.npz"
+    FIXTURE_DIR.mkdir(exist_ok=True)
+    np.savez_compressed(path, **arrays)
+    print(f"wrote {path} ({path.stat().st_size} bytes)")
     return 0
 
 
