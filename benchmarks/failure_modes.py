@@ -38,23 +38,12 @@ def classify(model: Any, venv: Any, seeds: Sequence[int], stall_window: int, sta
     distances: list[float] = []
     stall_primitives: collections.Counter[str] = collections.Counter()
     stall_params: list[np.ndarray] = []
-    for seed in seeds:
-        venv.seed(int(seed))
-        obs = venv.reset()
-        travels: list[float] = []
-        actions: list[Any] = []
-        while True:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, rewards, dones, infos = venv.step(action)
-            info = infos[0]
-            travels.append(float(np.max(np.abs(info.get("travel", 0.0)))))
-            actions.append(action)
-            if dones[0]:
-                break
+    for steps in table.play_episodes(model, venv, seeds):
+        action, reward, info = steps[-1]
+        travels = [float(np.max(np.abs(i.get("travel", 0.0)))) for _, _, i in steps]
         if info.get("is_success"):
             classes["success"] += 1
             continue
-        reward = float(rewards[0])
         # reward = 10 ** (3 - d) with d in cm (docs/peg_envs.md); 0 only on an unstable step
         distances.append(3 - np.log10(reward) if reward > 0 else float("nan"))
         if info.get("safety_stop"):
@@ -65,7 +54,7 @@ def classify(model: Any, venv: Any, seeds: Sequence[int], stall_window: int, sta
             classes["stall"] += 1
             primitive = info.get("primitive", "?")
             stall_primitives[str(primitive)] += 1
-            last_action = actions[-1][0] if isinstance(actions[-1], list) else actions[-1]  # one (k, x) per env
+            last_action = action[0] if isinstance(action, list) else action  # one (k, x) per env
             if isinstance(last_action, tuple) and len(last_action) == 2:
                 stall_params.append(np.asarray(last_action[1]).reshape(-1))
         else:
@@ -99,8 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         setup = table.zoo_setup(spec, horizon, settings)
         model = setup.algo_class.load(path, device="cpu")
-        venv = table._load_normalization(setup, path, table.make_venv(setup, spec.env_id(args.shape), 1, None,
-                                                                      evaluation=True))
+        venv = table.committed_eval_venv(setup, path, spec.env_id(args.shape))
         seeds = range(table.EVAL_SEED_BASE, table.EVAL_SEED_BASE + args.trials)
         out = classify(model, venv, seeds, args.stall_window, args.stall_travel)
         venv.close()

@@ -333,21 +333,32 @@ def make_venv(setup: ZooSetup, env_id: str, n_envs: int, seed: int | None, *, ev
     return env
 
 
-def run_trials(model: Any, venv: Any, seeds: Iterable[int]) -> tuple[float, float | None]:
-    """Deterministic policy on one episode per seed: (success rate, mean env steps of the successful episodes)."""
-    seeds = list(seeds)
-    lengths = []
+def play_episodes(model: Any, venv: Any, seeds: Iterable[int]) -> Iterator[list[tuple[Any, float, dict[str, Any]]]]:
+    """Deterministic policy on one episode per seed of a one-env VecEnv; yields each episode's steps as
+    (action, reward, info), the last step's info being the episode's end."""
     for seed in seeds:
         venv.seed(int(seed))
         obs = venv.reset()
-        for n in range(1, 1_000_001):  # every env truncates long before; the bound only guards a broken one
+        steps = []
+        for _ in range(1_000_000):  # every env truncates long before; the bound only guards a broken one
             action, _ = model.predict(obs, deterministic=True)
-            obs, _, dones, infos = venv.step(action)
+            obs, rewards, dones, infos = venv.step(action)
+            steps.append((action, float(rewards[0]), infos[0]))
             if dones[0]:
-                if infos[0].get("is_success"):
-                    lengths.append(n)
                 break
+        yield steps
+
+
+def run_trials(model: Any, venv: Any, seeds: Iterable[int]) -> tuple[float, float | None]:
+    """Deterministic policy on one episode per seed: (success rate, mean env steps of the successful episodes)."""
+    seeds = list(seeds)
+    lengths = [len(steps) for steps in play_episodes(model, venv, seeds) if steps[-1][2].get("is_success")]
     return len(lengths) / len(seeds), (float(np.mean(lengths)) if lengths else None)
+
+
+def committed_eval_venv(setup: ZooSetup, model_path: Path, env_id: str) -> Any:
+    """The evaluation VecEnv of ``env_id`` for the committed model at ``model_path`` (its normalisation, if any)."""
+    return _load_normalization(setup, model_path, make_venv(setup, env_id, 1, None, evaluation=True))
 
 
 def _sync_normalization(source: Any, target: Any) -> None:
@@ -1072,8 +1083,7 @@ def reevaluate(cells: Sequence[Cell], settings: Settings) -> list[dict[str, Any]
         for key in keys:
             row = by_key[key]
             trials = int(row["trials"])
-            venv = make_venv(setup, row["eval_env"], 1, None, evaluation=True)
-            venv = _load_normalization(setup, model_path, venv)
+            venv = committed_eval_venv(setup, model_path, row["eval_env"])
             rate, _ = run_trials(model, venv, range(EVAL_SEED_BASE, EVAL_SEED_BASE + trials))
             venv.close()
             recorded = float(row["success_rate"])
