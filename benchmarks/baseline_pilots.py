@@ -73,6 +73,10 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "time_matched": {"gamma": 0.994, "buffer_size": 85_000},
         "time_matched_scaled": {"gamma": 0.994, "buffer_size": 85_000,
                                 "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        # Far from the goal the reward is about 1e-3 and random twists never leave that zone; potential-based
+        # shaping (peg_envs.wrappers.PotentialShaping, 10 per cm of progress, the learner's gamma) pays for
+        # progress from the first step and keeps the greedy policy
+        "shaped": {"env_wrapper": [{"peg_envs.wrappers.PotentialShaping": {"scale": 10.0, "gamma": 0.95}}]},
     },
 }
 

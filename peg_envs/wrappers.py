@@ -59,7 +59,7 @@ from peg_envs.primitives import (
 )
 from peg_envs.velocity import PegVelocityEnv
 
-__all__ = ["DiscretePrimitiveSpec", "DiscretePrimitives", "PegVelocityEnv", "ScaleReward", "discrete_primitive_specs",
+__all__ = ["DiscretePrimitiveSpec", "DiscretePrimitives", "PegVelocityEnv", "PotentialShaping", "ScaleReward",
            "make_discrete_env"]
 
 _AXES = "xyz"
@@ -249,3 +249,61 @@ class ScaleReward(gym.RewardWrapper):
 
     def reward(self, reward: SupportsFloat) -> float:
         return float(reward) * self.scale
+
+
+class PotentialShaping(gym.Wrapper):
+    """Add the potential-based shaping term ``gamma * Phi(s') - Phi(s)`` to every reward (Ng, Harada and Russell,
+    "Policy invariance under reward transformations", ICML 1999), with ``Phi(s) = -scale * d_obs(s)`` and
+    ``d_obs`` the distance (cm) from the *observed* tip position to the *nominal* goal, ``goal_depth`` below
+    the nominal hole: what the agent is told, not the true hole, so the term needs nothing the robot cannot
+    measure and works on the real env as on the simulated one.
+
+    Why: the peg reward ``10 ** (3 - d)`` is about 1e-3 at the reset, 6 cm from the goal, and grows only within
+    2 cm of it. A primitive travels up to 25 mm, so the primitive agents reach that zone in one or two actions;
+    a velocity step moves at most 1.5 mm, and random twists wander about 1 cm in a whole episode, so SAC never
+    sees a reward above its value noise (issue 16). The shaping term pays ``scale`` per cm of progress towards the
+    nominal goal from the first step. With ``gamma`` equal to the learner's discount, the shaped Q-function is the
+    original one minus ``Phi(s)``: the same greedy policy. On the last step of an episode ``Phi`` of the final
+    state counts as usual (the episode does not end at potential 0), so ending far from the goal, by a safety
+    stop or by the truncation, costs ``scale`` per cm still to go; that is the only departure from the original
+    objective, and it agrees with the task's.
+
+    Usable as an RL Zoo ``env_wrapper``; ``info["shaping"]`` holds the term added on each step.
+
+    :param env: a peg env (:class:`~peg_envs.env_base.PegEnvBase` under any wrappers) with the task's observation
+    :param scale: reward per cm of progress towards the nominal goal (default 10: 1.5 per full-speed velocity
+        step, about the entropy terms' size, and 10 % of the goal's 1000 per step within 1 cm)
+    :param gamma: the learner's discount factor (default 0.95, the shipped sac.yml's); another value still
+        rewards progress but no longer keeps the greedy policy
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 10.0, gamma: float = 0.95) -> None:
+        if not math.isfinite(scale) or scale <= 0.0:
+            raise ValueError(f"scale must be positive and finite, got {scale}")
+        if not math.isfinite(gamma) or not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        task = getattr(env.unwrapped, "task", None)
+        if task is None or not hasattr(task, "goal_depth"):
+            raise ValueError(f"PotentialShaping needs a peg env (with a task and its goal depth), got {env.unwrapped!r}")
+        super().__init__(env)
+        self.scale = scale
+        self.gamma = gamma
+        # the task's observation holds the tip in cm relative to the nominal hole (peg_envs.task)
+        self._goal = np.array([0.0, 0.0, -100.0 * task.goal_depth])
+        self._potential = 0.0
+
+    def potential(self, observation: np.ndarray) -> float:
+        """``Phi`` of an observation: ``-scale`` x its tip's distance (cm) to the nominal goal."""
+        return -self.scale * float(np.linalg.norm(np.asarray(observation[:3], dtype=np.float64) - self._goal))
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        self._potential = self.potential(observation)
+        return observation, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        potential = self.potential(observation)
+        shaping = self.gamma * potential - self._potential
+        self._potential = potential
+        return observation, float(reward) + shaping, terminated, truncated, {**info, "shaping": shaping}

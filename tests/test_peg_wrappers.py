@@ -296,3 +296,56 @@ def test_scale_reward_multiplies_the_reward_only():
     assert info_s["is_success"]
     with pytest.raises(ValueError):
         ScaleReward(plain, scale=0.0)
+
+
+def test_potential_shaping_adds_the_telescoping_term_and_nothing_else():
+    from peg_envs.wrappers import PotentialShaping
+
+    gamma = 0.9
+    plain = gym.make("PegSquareVelocity-v0", max_steps=6)
+    shaped = PotentialShaping(gym.make("PegSquareVelocity-v0", max_steps=6), scale=10.0, gamma=gamma)
+    obs_p, _ = plain.reset(seed=3)
+    obs_s, _ = shaped.reset(seed=3)
+    first = shaped.potential(obs_s)
+    assert first < -30.0  # the reset is several cm from the goal (module docstring of peg_envs.task)
+    rng = np.random.default_rng(0)
+    discounted, t, done = 0.0, 0, False
+    while not done:
+        action = rng.uniform(-1.0, 1.0, 6).astype(np.float32)
+        obs_p, r_p, term_p, trunc_p, _ = plain.step(action)
+        obs_s, r_s, term_s, trunc_s, info = shaped.step(action)
+        np.testing.assert_array_equal(obs_p, obs_s)
+        assert (term_p, trunc_p) == (term_s, trunc_s)
+        assert r_s == pytest.approx(r_p + info["shaping"], rel=1e-12, abs=1e-12)
+        discounted += gamma**t * info["shaping"]
+        t += 1
+        done = term_s or trunc_s
+    # sum_t gamma^t (gamma Phi(s_t+1) - Phi(s_t)) = gamma^T Phi(s_T) - Phi(s_0): the greedy policy is kept
+    assert discounted == pytest.approx(gamma**t * shaped.potential(obs_s) - first, rel=1e-9)
+
+
+def test_potential_shaping_pays_progress_towards_the_nominal_goal():
+    from peg_envs.wrappers import PotentialShaping
+
+    env = PotentialShaping(gym.make("PegSquareVelocity-v0", **ALIGNED), scale=10.0, gamma=1.0)
+    env.reset(seed=0)
+    down = [env.step(np.array([0, 0, -1, 0, 0, 0], dtype=np.float32))[4]["shaping"] for _ in range(3)]
+    up = env.step(np.array([0, 0, 1, 0, 0, 0], dtype=np.float32))[4]["shaping"]
+    # a full-speed step lasts 0.3 s at 0.5 cm/s: 0.15 cm, so about 1.5 once the impedance has caught up
+    assert all(s > 0.5 for s in down[1:]) and max(down) < 1.6
+    assert up < 0.0
+
+
+@pytest.mark.parametrize("kwargs", [{"scale": 0.0}, {"scale": float("nan")}, {"gamma": 0.0}, {"gamma": 1.5}])
+def test_potential_shaping_refuses_bad_keywords(kwargs):
+    from peg_envs.wrappers import PotentialShaping
+
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        PotentialShaping(gym.make("PegSquareVelocity-v0"), **kwargs)
+
+
+def test_potential_shaping_refuses_an_env_without_a_peg_task():
+    from peg_envs.wrappers import PotentialShaping
+
+    with pytest.raises(ValueError, match="needs a peg env"):
+        PotentialShaping(gym.make("CartPole-v1"))
