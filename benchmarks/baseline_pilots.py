@@ -77,6 +77,13 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         # shaping (peg_envs.wrappers.PotentialShaping, 10 per cm of progress, the learner's gamma) pays for
         # progress from the first step and keeps the greedy policy
         "shaped": {"env_wrapper": [{"peg_envs.wrappers.PotentialShaping": {"scale": 10.0, "gamma": 0.95}}]},
+        # Three changes together, found in an exploratory run (results/baselines/sac_exploration.py, 100% after
+        # 60,000 steps): the reward to go discounted at the learner's gamma (one success is worth about 2e4 instead
+        # of up to 3e5), all rewards times 1e-3 (goal 1 per step) with shaping 1 per cm of progress (gamma 1: pays
+        # progress only, no bonus for distance), and the twist cut to (vx, vy, vz, wz)
+        "shaped_scaled_4d": {"env_kwargs": {"max_primitives": 20, "rotation_axes": "z", "reward_to_go_discount": 0.95},
+                             "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}},
+                                             {"peg_envs.wrappers.PotentialShaping": {"scale": 1.0, "gamma": 1.0}}]},
     },
 }
 

@@ -49,28 +49,34 @@ class PrimitiveActions(PegEnvBase):
 
 
 class VelocityActions(PegEnvBase):
-    """``Box(-1, 1, (6,))``: a twist in units of ``v_max`` (linear) and ``w_max`` (angular), each norm capped at 1
-    as in the primitives, held for :attr:`control_periods` control periods with the controller's safety checks
-    (:meth:`~peg_envs.controller.PrimitiveController.hold`). Out-of-bounds values are clipped; a wrong shape or a
-    NaN / infinite entry raises ``ValueError``."""
+    """``Box(-1, 1, (3 + len(rotation_axes),))``: a twist in units of ``v_max`` (linear) and ``w_max`` (angular),
+    each norm capped at 1 as in the primitives, held for :attr:`control_periods` control periods with the
+    controller's safety checks (:meth:`~peg_envs.controller.PrimitiveController.hold`). The angular part holds
+    the components of :attr:`rotation_axes` only (the others are 0). Out-of-bounds values are clipped; a wrong
+    shape or a NaN / infinite entry raises ``ValueError``."""
 
     action_parameter_sizes: tuple[int, ...] | None = None
     #: a step is a fixed slice of robot time: ``render_every = control_periods`` gives one frame per step
     _frames_per_primitive = False
     #: robot control periods one step holds its twist (set by the env)
     control_periods: int
+    #: the axes the action's angular velocity components turn about, in the order "xyz" (set by the env)
+    rotation_axes: str = "xyz"
 
     def _make_action_space(self) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, (3 + len(self.rotation_axes),), dtype=np.float32)
 
     def _act(self, action: Any) -> tuple[PrimitiveResult, str]:
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (6,):
-            raise ValueError(f"a twist action has shape (6,), got {a.shape}")
+        size = 3 + len(self.rotation_axes)
+        if a.shape != (size,):
+            raise ValueError(f"a twist action has shape ({size},) (rotation_axes={self.rotation_axes!r}), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError(f"a twist action must be finite, got {a}")
         a = np.clip(a, -1.0, 1.0)
+        angular = np.zeros(3)
+        angular[["xyz".index(axis) for axis in self.rotation_axes]] = a[3:]
         config = self.primitive_config
         twist = np.concatenate([capped_velocity(a[:3], config.min_speed_fraction) * config.v_max,
-                                capped_velocity(a[3:], config.min_speed_fraction) * config.w_max])
+                                capped_velocity(angular, config.min_speed_fraction) * config.w_max])
         return self.controller.hold(twist, self.control_periods), "velocity"

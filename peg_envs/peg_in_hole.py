@@ -63,6 +63,7 @@ class PegSimEnv(PegEnvBase):
         success_tolerance: float = PegTask.success_tolerance,
         success_radius: float = PegTask.success_radius,
         success_reward_to_go: bool = PegTask.success_reward_to_go,
+        reward_to_go_discount: float = PegTask.reward_to_go_discount,
         v_max: float = PrimitiveConfig.v_max,
         w_max: float = PrimitiveConfig.w_max,
         translation_limit: float = PrimitiveConfig.translation_limit,
@@ -97,7 +98,8 @@ class PegSimEnv(PegEnvBase):
             hole_noise_std=(noise_x, noise_y, noise_yaw), start_height=start_height, start_xy_range=start_xy_range,
             start_yaw_range=start_yaw_range, goal_depth=hole_depth, success_tolerance=success_tolerance,
             success_radius=success_radius,
-            success_reward_to_go=success_reward_to_go, workspace_half_width=workspace_half_width, max_tilt=max_tilt,
+            success_reward_to_go=success_reward_to_go, reward_to_go_discount=reward_to_go_discount,
+            workspace_half_width=workspace_half_width, max_tilt=max_tilt,
             safety_force=safety_force, safety_torque=safety_torque,
         )
         primitive_config = PrimitiveConfig(
@@ -329,6 +331,8 @@ class PegInHoleEnv(PrimitiveActions, PegSimEnv):
     :param success_radius: success distance tolerance from the hole axis (m; default 0.003)
     :param success_reward_to_go: on success, the last reward counts the goal reward for every primitive left
         (default ``True``; see :class:`~peg_envs.task.PegTask`); ``False`` gives the paper's reward alone
+    :param reward_to_go_discount: discount per step left of that reward to go (dimensionless, (0, 1]; default 1:
+        every step left counts once; see :class:`~peg_envs.task.PegTask`)
     :param v_max: translation speed at parameter norm 1 (m/s; default 0.005)
     :param w_max: rotation speed at parameter norm 1 (rad/s; default 0.1)
     :param translation_limit: travel limit of translation and insertion (m; default 0.025)

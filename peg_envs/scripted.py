@@ -297,11 +297,13 @@ class VelocityScriptedPolicy:
     :param approach_height: height above the hole's top surface the peg waits at until aligned (m)
     :param position_tolerance: distance from the hole's axis under which the peg goes down (m)
     :param angle_tolerance: orientation error under which the peg goes down (rad)
+    :param rotation_axes: the env's ``rotation_axes`` (the action holds the angular velocity about these only)
     """
 
     def __init__(self, shape: PegShape, *, v_max: float = PrimitiveConfig.v_max, w_max: float = PrimitiveConfig.w_max,
                  step_duration: float = 0.3, gain: float = 0.7, approach_height: float = 0.002,
-                 position_tolerance: float = 2e-4, angle_tolerance: float = math.radians(0.3)) -> None:
+                 position_tolerance: float = 2e-4, angle_tolerance: float = math.radians(0.3),
+                 rotation_axes: str = "xyz") -> None:
         self.shape = shape
         self.v_max = v_max
         self.w_max = w_max
@@ -310,6 +312,7 @@ class VelocityScriptedPolicy:
         self.approach_height = approach_height
         self.position_tolerance = position_tolerance
         self.angle_tolerance = angle_tolerance
+        self._rotation_index = ["xyz".index(axis) for axis in rotation_axes]
 
     def __call__(self, state: ToolState, hole: HolePose) -> np.ndarray:
         yaw = float(quat_to_euler_zyx(state.quaternion)[2]) - _yaw_residual(self.shape, state, hole)
@@ -321,11 +324,11 @@ class VelocityScriptedPolicy:
         if aligned or state.position[2] < hole.position[2] + self.approach_height:
             v[2] = -1.0  # down at full speed (the env caps the norm at 1, lateral corrections included)
         w = self.gain * rot_err / (self.w_max * self.step_duration)
-        return np.clip(np.concatenate([v, w]), -1.0, 1.0).astype(np.float32)
+        return np.clip(np.concatenate([v, w[self._rotation_index]]), -1.0, 1.0).astype(np.float32)
 
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> VelocityScriptedPolicy:
         """The policy for a :class:`~peg_envs.velocity.PegVelocityEnv` (possibly wrapped)."""
         u = env.unwrapped
         return cls(u.peg_shape, v_max=u.primitive_config.v_max, w_max=u.primitive_config.w_max,
-                   step_duration=u.step_duration, **kwargs)
+                   step_duration=u.step_duration, rotation_axes=u.rotation_axes, **kwargs)

@@ -130,6 +130,11 @@ class PegTask:
         for every primitive left in the budget, as if the peg stayed at the goal until truncation; ``False``: the
         paper's reward alone. Why (without it, hovering short of the bottom out-earns inserting, and a measured
         run learned that): docs/peg_envs.md, "Reward, success, episode end", the one place it is explained.
+    :param reward_to_go_discount: discount per step left of that reward to go (dimensionless, in (0, 1]): the
+        last reward is the goal reward times ``sum(discount ** i for i in range(steps_left + 1))``; 1 (default)
+        counts every step left once. Set to the learner's gamma, it pays exactly the discounted value of staying
+        at the goal: with 0.3 s velocity steps, 1 makes one success worth up to 3e5, which swamps SAC's critic
+        (docs/peg_envs.md, "Baselines")
     """
 
     hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
@@ -147,6 +152,7 @@ class PegTask:
     safety_force: float = SAFETY_FORCE
     safety_torque: float = SAFETY_TORQUE
     success_reward_to_go: bool = True
+    reward_to_go_discount: float = 1.0
 
     def __post_init__(self) -> None:
         check_vector("hole_noise_std", self.hole_noise_std, 3, low=0.0)
@@ -158,6 +164,7 @@ class PegTask:
         for name in ("start_xy_range", "start_yaw_range", "success_tolerance", "success_radius"):
             check_number(name, getattr(self, name), low=0.0)
         check_number("max_tilt", self.max_tilt, low=0.0, high=math.pi, low_open=True)
+        check_number("reward_to_go_discount", self.reward_to_go_discount, low=0.0, high=1.0, low_open=True)
 
     # --- spaces and observation ------------------------------------------------------------------------------
     @staticmethod
@@ -245,7 +252,8 @@ class PegTask:
         success = is_success(result.state) if is_success is not None else self.is_success(result.state, hole)
         reward = self.reward(result.state, hole)
         if success and self.success_reward_to_go:
-            reward *= 1 + steps_left
+            g = self.reward_to_go_discount
+            reward *= 1 + steps_left if g == 1.0 else (1.0 - g ** (steps_left + 1)) / (1.0 - g)
         return StepOutcome(success, reward, safety=result.exit_reason == "safety")
 
     def is_success(self, state: ToolState, hole: HolePose) -> bool:

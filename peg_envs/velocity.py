@@ -20,14 +20,19 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
 
     ## Action Space
 
-    ``Box(-1, 1, (6,))``, float32:
+    ``Box(-1, 1, (3 + len(rotation_axes),))``, float32; ``Box(6)`` by default:
 
     =====  ===================================================  ========================
     index  meaning                                              bounds
     =====  ===================================================  ========================
     0:3    tip velocity (vx, vy, vz) in units of ``v_max``      [-1, 1], norm capped at 1
-    3:6    angular velocity (wx, wy, wz) in units of ``w_max``  [-1, 1], norm capped at 1
+    3:     angular velocity about ``rotation_axes`` (default    [-1, 1], norm capped at 1
+           wx, wy, wz) in units of ``w_max``
     =====  ===================================================  ========================
+
+    ``rotation_axes="z"`` gives ``Box(4)``, (vx, vy, vz, wz): the degrees of freedom the discrete baseline moves
+    (:mod:`peg_envs.wrappers`), and the ones the task leaves uncertain; the shipped ``sac.yml`` uses it (random
+    roll and pitch rates tilt the upright peg into the 20 degree safety limit, see docs/peg_envs.md, "Baselines").
 
     The norms are capped as in the hybrid env, so the tool never moves faster than the primitives do
     (0.5 cm/s, 0.1 rad/s by default). Out-of-bounds values are clipped; a wrong shape or a NaN / infinite
@@ -70,6 +75,8 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
 
     :param shape: as :class:`~peg_envs.peg_in_hole.PegInHoleEnv` (default "square")
     :param control_periods: robot control periods (30 ms each by default) one step holds its twist (default 10)
+    :param rotation_axes: the axes of the action's angular velocity components, a subset of "xyz" in that order
+        (default "xyz": the full twist); the angular velocity about the others is held at 0
     :param max_steps: steps before truncation; default ``None``: from ``max_primitives`` as under Episode End
     :param env_kwargs: every keyword of :class:`~peg_envs.peg_in_hole.PegInHoleEnv` (units and defaults there):
         ``max_primitives`` (default 20) is the H whose time budget the episode gets, ``v_max`` and ``w_max``
@@ -79,14 +86,18 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
     ## Version History
 
     * v0: a 6-D twist per 0.3 s step, 334 steps = the time of 20 full-speed primitives. Moved from
-      ``peg_envs.wrappers`` to :mod:`peg_envs.velocity` (issue 15; still importable from there).
+      ``peg_envs.wrappers`` to :mod:`peg_envs.velocity` (issue 15; still importable from there). Keyword
+      ``rotation_axes`` (default unchanged, the full twist).
     """
 
     def __init__(self, shape: str | PegShape = "square", *, control_periods: int = 10, max_steps: int | None = None,
-                 **env_kwargs: Any) -> None:
+                 rotation_axes: str = "xyz", **env_kwargs: Any) -> None:
         if control_periods < 1:
             raise ValueError(f"control_periods must be at least 1, got {control_periods}")
+        if not isinstance(rotation_axes, str) or "".join(a for a in "xyz" if a in rotation_axes) != rotation_axes:
+            raise ValueError(f"rotation_axes must be a subset of 'xyz' in that order (e.g. 'z'), got {rotation_axes!r}")
         self.control_periods = control_periods
+        self.rotation_axes = rotation_axes
         super().__init__(shape, **env_kwargs)
         self.step_duration = control_periods * self.robot.control_period
         budget = self.max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max

@@ -109,6 +109,16 @@ def test_scripted_policy_solves_the_velocity_baseline(shape, horizon):
     env.close()
 
 
+@pytest.mark.parametrize("shape", SHAPES)
+def test_scripted_policy_solves_the_velocity_baseline_without_roll_and_pitch(shape):
+    env = gym.make(f"Peg{shape}Velocity-v0", rotation_axes="z")  # the twist sac.yml trains with
+    assert env.action_space.shape == (4,)
+    policy = VelocityScriptedPolicy.for_env(env)
+    results = [run_episode(env, policy, seed) for seed in SEEDS[:3]]
+    assert all(ok for ok, _ in results), results
+    env.close()
+
+
 def test_peg_fits():
     from peg_envs.geometry import SQUARE
 

@@ -349,3 +349,17 @@ def test_potential_shaping_refuses_an_env_without_a_peg_task():
 
     with pytest.raises(ValueError, match="needs a peg env"):
         PotentialShaping(gym.make("CartPole-v1"))
+
+
+def test_velocity_rotation_axes_keeps_only_the_named_angular_components():
+    env = gym.make("PegSquareVelocity-v0", rotation_axes="z", **ALIGNED)
+    assert env.action_space.shape == (4,)
+    env.reset(seed=0)
+    obs, *_ = env.step(np.array([0.0, 0.0, 0.0, 1.0], dtype=np.float32))
+    # wz = w_max for 0.3 s turns the peg about 0.03 rad (1.7 deg) in yaw and leaves it upright
+    assert 1.0 < obs[5] < 1.8 and abs(obs[3]) < 0.05 and abs(obs[4]) < 0.05
+    with pytest.raises(ValueError, match="rotation_axes='z'"):
+        env.step(np.zeros(6, dtype=np.float32))
+    for bad in ("zx", "w", "xyzz"):
+        with pytest.raises(ValueError, match="rotation_axes"):
+            gym.make("PegSquareVelocity-v0", rotation_axes=bad)

@@ -78,6 +78,8 @@ def test_outcome_reward_to_go_fault_and_safety():
     assert TASK.outcome(result(goal), NOMINAL, steps_left=4) == StepOutcome(True, pytest.approx(5000.0))
     assert PegTask(success_reward_to_go=False).outcome(result(goal), NOMINAL, steps_left=4).reward == pytest.approx(1000.0)
     assert TASK.outcome(result(goal), NOMINAL, lambda s: False, steps_left=4).reward == pytest.approx(1000.0)
+    # discounted: the goal reward for this step and each of the 2 left, times 0.5 per step
+    assert PegTask(reward_to_go_discount=0.5).outcome(result(goal), NOMINAL, steps_left=2).reward == pytest.approx(1750.0)
     fault = TASK.outcome(result(goal, "fault"), NOMINAL, steps_left=4)
     assert fault == StepOutcome(fault=True) and fault.reward == 0.0 and fault.terminated
     away = state(NOMINAL.position + np.array([0.0, 0.0, 0.03]))
@@ -106,3 +108,9 @@ def test_workspace_is_a_box_around_the_nominal_hole():
 def test_task_refuses_bad_constants(name):
     with pytest.raises(ValueError, match=name):
         PegTask(**{name: -1.0})
+
+
+@pytest.mark.parametrize("discount", [0.0, -0.5, 1.5, float("nan")])
+def test_reward_to_go_discount_outside_0_1_is_refused(discount):
+    with pytest.raises(ValueError, match="reward_to_go_discount"):
+        PegTask(reward_to_go_discount=discount)
