@@ -39,6 +39,9 @@ RESULTS = table.REPO / "results" / "baselines"
 PILOT_CURVE_SEED_BASE = 30_000
 PILOT_EVAL_SEED_BASE = 40_000
 
+# sac.yml's entry before 2026-12-17 differed from today's in these keys only (RL Zoo replaces a key whole)
+_SAC_V1: dict[str, Any] = {"env_kwargs": {"max_primitives": 20}, "env_wrapper": None}
+
 #: what each variant replaces in the method's shipped hyperparams entry (empty: the file as it ships)
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "discrete": {
@@ -64,23 +67,27 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
     },
     "continuous": {
+        # the file as it ships (since 2026-12-17: 4-D twist, discounted reward to go, scaled and shaped reward)
         "shipped": {},
-        "scaled": {"env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
+        # sac.yml before 2026-12-17 (the full 6-D twist, the reward to go undiscounted, no reward wrapper), the base of
+        # every variant below but the last: the rows of these variants were run with that file
+        "v1": dict(_SAC_V1),
+        "scaled": {**_SAC_V1, "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
         # The paper's gamma 0.95 and memory of 10,000 are per primitive; a velocity step lasts 0.3 s of the
         # 2.55 s a primitive takes on average (paper_table.py --calibrate), so the same discount per second of
         # robot time is 0.95 ** (0.3 / 2.55) = 0.994 per step and the same memory is 85,000 steps. At 0.95 per
         # step SAC looks 20 steps (3 cm at full speed) ahead, less than the distance from the reset to the hole.
-        "time_matched": {"gamma": 0.994, "buffer_size": 85_000},
-        "time_matched_scaled": {"gamma": 0.994, "buffer_size": 85_000,
+        "time_matched": {**_SAC_V1, "gamma": 0.994, "buffer_size": 85_000},
+        "time_matched_scaled": {**_SAC_V1, "gamma": 0.994, "buffer_size": 85_000,
                                 "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
         # Far from the goal the reward is about 1e-3 and random twists never leave that zone; potential-based
         # shaping (peg_envs.wrappers.PotentialShaping, 10 per cm of progress, the learner's gamma) pays for
         # progress from the first step and keeps the greedy policy
-        "shaped": {"env_wrapper": [{"peg_envs.wrappers.PotentialShaping": {"scale": 10.0, "gamma": 0.95}}]},
+        "shaped": {**_SAC_V1, "env_wrapper": [{"peg_envs.wrappers.PotentialShaping": {"scale": 10.0, "gamma": 0.95}}]},
         # Three changes together, found in an exploratory run (results/baselines/sac_exploration.py, 100% after
-        # 60,000 steps): the reward to go discounted at the learner's gamma (one success is worth about 2e4 instead
-        # of up to 3e5), all rewards times 1e-3 (goal 1 per step) with shaping 1 per cm of progress (gamma 1: pays
-        # progress only, no bonus for distance), and the twist cut to (vx, vy, vz, wz)
+        # 60,000 steps) and now the shipped file: the reward to go discounted at the learner's gamma (one success is
+        # worth about 2e4 instead of up to 3e5), all rewards times 1e-3 (goal 1 per step) with shaping 1 per cm of
+        # progress (gamma 1: pays progress only, no bonus for distance), and the twist cut to (vx, vy, vz, wz)
         "shaped_scaled_4d": {"env_kwargs": {"max_primitives": 20, "rotation_axes": "z", "reward_to_go_discount": 0.95},
                              "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}},
                                              {"peg_envs.wrappers.PotentialShaping": {"scale": 1.0, "gamma": 1.0}}]},
