@@ -25,8 +25,9 @@ PegSquareVelocity-v0: &peg-velocity
     # leaves uncertain. Random roll and pitch rates tilt the upright peg into the 20 degree safety stop.
     rotation_axes: z
     # One success pays the discounted value of staying at the goal (1000 x at most 1 / (1 - 0.95) = 2e4) instead of
-    # the goal reward once per step left (up to 3e5 on a 334-step episode): after its first success the
-    # undiscounted run's critic was swamped and the policy flew out of the workspace (docs/peg_envs.md, "Baselines").
+    # the goal reward once per step left (up to 3e5 on a 334-step episode, against a few per step elsewhere); the
+    # exploratory runs that lacked this and the scaling below flew out of the workspace after their first success
+    # (docs/peg_envs.md, "Baselines").
     reward_to_go_discount: 0.95
   # The reward is about 1e-3 wherever random twists go (the peg starts 6 cm from the goal, a step moves at most
   # 1.5 mm): potential-based shaping pays 1 per cm of progress towards the nominal goal (gamma 1: progress only,
