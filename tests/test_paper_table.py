@@ -157,6 +157,27 @@ def test_zoo_files_are_read_as_rl_zoo_reads_them():
     assert steps * pt.velocity_step_duration() == pytest.approx(30_000 * pt.PRIMITIVE_DURATION_S, rel=1e-3)
 
 
+def test_continuous_cells_train_and_transfer_through_sac_yml_env_kwargs_and_wrappers():
+    import yaml
+
+    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+                           ft_actor_steps=1, ft_critic_steps=1)
+    raw = yaml.safe_load((REPO / "hyperparams" / "sac.yml").read_text())["PegSquareVelocity-v0"]
+    wrappers = [next(iter(w)).rsplit(".", 1)[1] for w in raw.get("env_wrapper") or []]
+    axes = (raw.get("env_kwargs") or {}).get("rotation_axes", "xyz")
+    setup = pt.zoo_setup(pt.METHODS["continuous"], 20, settings)
+    for shape in ("square", "triangle"):  # the direct transfer's env must take the square model's actions
+        venv = pt.make_venv(setup, pt.METHODS["continuous"].env_id(shape), 1, 0, evaluation=True)
+        assert venv.action_space.shape == (3 + len(axes),)
+        env, names = venv.envs[0], []
+        while hasattr(env, "env"):
+            names.append(type(env).__name__)
+            env = env.env
+        # RL Zoo applies the listed wrappers in order around the Monitor: the last one is outermost
+        assert names[: len(wrappers)] == wrappers[::-1] and names[len(wrappers)] == "Monitor"
+        venv.close()
+
+
 def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
     """A fine-tune cell from the trained square model (with a stand-in for sb3_hybrid.fine_tune, so that this
     tests the runner, not the algorithm), and a cell that dies half way leaves no row."""
