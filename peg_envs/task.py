@@ -133,8 +133,8 @@ class PegTask:
     :param reward_to_go_discount: discount per step left of that reward to go (dimensionless, in (0, 1]): the
         last reward is the goal reward times ``sum(discount ** i for i in range(steps_left + 1))``; 1 (default)
         counts every step left once. Set to the learner's gamma, it pays exactly the discounted value of staying
-        at the goal: with 0.3 s velocity steps, 1 makes one success worth up to 3e5, which swamps SAC's critic
-        (docs/peg_envs.md, "Baselines")
+        at the goal: with 0.3 s velocity steps, 1 makes one success worth up to 3e5, which we read as swamping
+        SAC's critic (docs/peg_envs.md, "Baselines")
     """
 
     hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
