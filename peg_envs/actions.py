@@ -62,20 +62,22 @@ class VelocityActions(PegEnvBase):
     control_periods: int
     #: the axes the action's angular velocity components turn about, in the order "xyz" (set by the env)
     rotation_axes: str = "xyz"
+    #: their indices in (wx, wy, wz), computed once with ``rotation_axes`` rather than on every step
+    _rotation_index: list[int] = [0, 1, 2]
 
     def _make_action_space(self) -> spaces.Box:
         return spaces.Box(-1.0, 1.0, (3 + len(self.rotation_axes),), dtype=np.float32)
 
     def _act(self, action: Any) -> tuple[PrimitiveResult, str]:
         a = np.asarray(action, dtype=np.float64)
-        size = 3 + len(self.rotation_axes)
-        if a.shape != (size,):
-            raise ValueError(f"a twist action has shape ({size},) (rotation_axes={self.rotation_axes!r}), got {a.shape}")
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"a twist action has shape {self.action_space.shape} (rotation_axes={self.rotation_axes!r}), "
+                             f"got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError(f"a twist action must be finite, got {a}")
         a = np.clip(a, -1.0, 1.0)
         angular = np.zeros(3)
-        angular[["xyz".index(axis) for axis in self.rotation_axes]] = a[3:]
+        angular[self._rotation_index] = a[3:]
         config = self.primitive_config
         twist = np.concatenate([capped_velocity(a[:3], config.min_speed_fraction) * config.v_max,
                                 capped_velocity(angular, config.min_speed_fraction) * config.w_max])
