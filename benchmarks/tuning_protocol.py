@@ -4,10 +4,11 @@ Every method gets the same number of Optuna trials (``--n-trials``), the same sa
 number of intermediate evaluations and evaluation episodes per trial, and the same per-trial budget of
 **simulated robot time**: ``--primitives`` primitives for the methods that act in primitives (TS-MP-DQN,
 MP-DQN, the discrete baseline) and, for the velocity baseline, the velocity steps that take the same robot
-time (each primitive counts as the time budget ``PegVelocityEnv`` gives it, ``translation_limit / v_max`` =
-5 s, i.e. 16.7 steps of 0.3 s). Trials train on seed ``--seed`` (100 and up; seeds 0-4 are the paper-table
-evaluation seeds, never used to tune). One command runs at a time (``--n-jobs 1``, one torch thread), as
-a 2-core machine allows.
+time, converted exactly as ``benchmarks/paper_table.py`` converts the table's budget (a primitive counts as
+its measured mean duration, ``PRIMITIVE_DURATION_S`` = 2.55 s, i.e. 8.5 steps of 0.3 s), so that a search's
+trial and a table cell of the same ``--primitives`` give SAC the same steps. Trials train on seed ``--seed``
+(100 and up; seeds 0-4 are the paper-table evaluation seeds, never used to tune). One command runs at a time
+(``--n-jobs 1``, one torch thread), as a 2-core machine allows.
 
     python benchmarks/tuning_protocol.py --dry-run            # print the four commands
     python benchmarks/tuning_protocol.py --methods discrete    # run one method's search
@@ -20,11 +21,14 @@ Each search writes its best hyperparameters under ``<log-folder>/<algo>/report_<
 from __future__ import annotations
 
 import argparse
-import math
 import shlex
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import paper_table as table  # a sibling script, not a package
 
 #: method of the table -> (RL Zoo algorithm, env id)
 METHODS: dict[str, tuple[str, str]] = {
@@ -37,10 +41,10 @@ METHODS: dict[str, tuple[str, str]] = {
 EVALUATION_SEEDS = range(5)
 
 
-def velocity_steps(primitives: int, translation_limit: float = 0.025, v_max: float = 0.005, step_duration: float = 0.3) -> int:
-    """Velocity-control steps with the robot time of ``primitives`` primitives (each ``translation_limit /
-    v_max`` s, the budget ``PegVelocityEnv`` gives a primitive), in steps of ``step_duration`` s."""
-    return math.ceil(primitives * translation_limit / v_max / step_duration - 1e-9)
+def velocity_steps(primitives: int) -> int:
+    """Velocity-control steps with the robot time of ``primitives`` primitives: the paper table's conversion."""
+    return table.Settings(results_dir=Path("."), budget=primitives, trials=0, curve_interval=primitives, curve_episodes=0,
+                          ft_actor_steps=0, ft_critic_steps=0).steps(table.METHODS["continuous"], primitives)
 
 
 def commands(args: argparse.Namespace) -> list[list[str]]:
