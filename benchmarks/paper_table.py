@@ -993,7 +993,24 @@ def write_report(settings: Settings) -> Path:
               "![learning curves](learning_curves.png)", "",
               "Deterministic success on the square (H = 20) on 20 episodes every 2,500 primitives, mean and ±1 std band",
               "over seeds; Continuous is plotted against the primitives of equal robot time (`primitive_equivalent` in",
-              "`learning_curves.csv`).", ""]
+              "`learning_curves.csv`). The right panel puts the same points at the simulated robot time each method",
+              "had spent (mean over seeds), which the budget matches only on average: a primitive takes as long as it",
+              "runs.", "",
+              "Robot time to the first curve point whose mean success over seeds reaches 50% and 80% (H = 20, square;",
+              "training primitives or, for Continuous, primitives of equal robot time, in brackets), and the robot",
+              "time of the whole training run:", "",
+              "| method | seeds | 50% | 80% | whole run |", "|---|---|---|---|---|"]
+    for spec in METHODS.values():
+        points = curve_points(curves, spec.name)
+        if not points:
+            continue
+        reached = []
+        for threshold in (0.5, 0.8):
+            hit = robot_time_to(points, threshold)
+            reached.append(f"{hit['robot_time'] / 3600:.1f} h ({hit['x']:,.0f})" if hit else "not reached")
+        lines.append(f"| {spec.label} | {int(max(p['seeds'] for p in points))} | {reached[0]} | {reached[1]} | "
+                     f"{points[-1]['robot_time'] / 3600:.1f} h ({points[-1]['x']:,.0f}) |")
+    lines.append("")
     if budgets and len(budgets) > 1:
         lines += [f"Note: the CSV mixes training budgets ({', '.join(map(str, budgets))} primitives).", ""]
     if len(trial_counts) > 1:
@@ -1019,33 +1036,63 @@ def _shipped_decay_episodes() -> int | None:
         return None
 
 
+def curve_points(curves: list[dict[str, str]], method: str, horizon: int = TRANSFER_HORIZON) -> list[dict[str, float]]:
+    """One method's learning curve over its seeds: per point of the primitive(-equivalent) grid, the mean and std
+    of success (0-1), the mean robot time trained so far (s) and the number of seeds, in grid order.
+
+    Robot time differs between seeds at the same grid point (primitives take as long as they run), so it is
+    averaged: what a robot would have spent on the way to that point.
+    """
+    by_x: dict[int, list[tuple[float, float]]] = {}
+    for r in curves:
+        if r["method"] == method and r["horizon"] == str(horizon):
+            # continuous points fall on the same primitive-equivalent grid for every seed; round away float noise
+            by_x.setdefault(round(float(r["primitive_equivalent"])), []).append(
+                (float(r["success_rate"]), float(r["robot_time"])))
+    points = []
+    for x in sorted(by_x):
+        success = np.array([v[0] for v in by_x[x]])
+        points.append({"x": float(x), "mean": float(success.mean()), "std": float(success.std()),
+                       "robot_time": float(np.mean([v[1] for v in by_x[x]])), "seeds": float(len(success))})
+    return points
+
+
+def robot_time_to(points: list[dict[str, float]], threshold: float) -> dict[str, float] | None:
+    """The first curve point whose mean success over seeds reaches ``threshold`` (0-1), or None."""
+    return next((p for p in points if p["mean"] >= threshold - 1e-9), None)
+
+
 def write_figure(settings: Settings, curves: list[dict[str, str]]) -> Path | None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, (ax, ax_time) = plt.subplots(1, 2, figsize=(13, 4.5), sharey=True)
     plotted = False
     for spec in METHODS.values():
-        by_x: dict[float, list[float]] = {}
-        for r in curves:
-            if r["method"] == spec.name and r["horizon"] == str(TRANSFER_HORIZON):
-                # continuous points fall on the same primitive-equivalent grid for every seed; round away float noise
-                by_x.setdefault(round(float(r["primitive_equivalent"])), []).append(100 * float(r["success_rate"]))
-        if not by_x:
+        points = curve_points(curves, spec.name)
+        if not points:
             continue
-        xs = sorted(by_x)
-        means = np.array([np.mean(by_x[x]) for x in xs])
-        stds = np.array([np.std(by_x[x]) for x in xs])
-        n = max(len(v) for v in by_x.values())
-        line, = ax.plot(xs, means, "--" if spec.extra else "-", label=f"{spec.label} ({n} seeds)")
-        ax.fill_between(xs, np.clip(means - stds, 0, 100), np.clip(means + stds, 0, 100), color=line.get_color(), alpha=0.2)
+        means = 100 * np.array([p["mean"] for p in points])
+        stds = 100 * np.array([p["std"] for p in points])
+        low, high = np.clip(means - stds, 0, 100), np.clip(means + stds, 0, 100)
+        n = int(max(p["seeds"] for p in points))
+        style = "--" if spec.extra else "-"
+        xs = [p["x"] for p in points]
+        line, = ax.plot(xs, means, style, label=f"{spec.label} ({n} seeds)")
+        ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2)
+        hours = [p["robot_time"] / 3600 for p in points]
+        ax_time.plot(hours, means, style, color=line.get_color())
+        ax_time.fill_between(hours, low, high, color=line.get_color(), alpha=0.2)
         plotted = True
     ax.set_xlabel("training primitives (Continuous: primitives of equal robot time)")
     ax.set_ylabel("deterministic success on the square (%)")
     ax.set_ylim(-2, 102)
     ax.set_title("Learning curves, H = 20")
+    ax_time.set_xlabel("simulated robot time trained (h, mean over seeds)")
+    ax_time.set_title("The same curves against the robot time each method spent")
+    ax_time.grid(alpha=0.3)
     if plotted:
         ax.legend(loc="lower right")
     else:

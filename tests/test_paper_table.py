@@ -298,3 +298,27 @@ def test_failure_modes_tells_a_stall_from_a_moving_failure():
     moving = failure_modes.classify(flip, venv, [0], stall_window=5, stall_travel=5e-4)
     assert moving["classes"] == {"truncated": 1} and moving["distances"][0] > 1.0
     venv.close()
+
+
+def test_robot_time_curves_average_seeds_and_find_the_first_point_at_a_threshold(tmp_path):
+    def row(method: str, seed: int, x: int, robot_time: float, success: float, horizon: int = 20) -> dict[str, str]:
+        return {"method": method, "horizon": str(horizon), "seed": str(seed), "train_primitives": str(x),
+                "primitive_equivalent": f"{x}.0", "robot_time": str(robot_time), "success_rate": str(success)}
+
+    curves = [row("tsmpdqn", 0, 0, 0.0, 0.0), row("tsmpdqn", 1, 0, 0.0, 0.0),
+              row("tsmpdqn", 0, 100, 150.0, 0.6), row("tsmpdqn", 1, 100, 250.0, 0.2),
+              row("tsmpdqn", 0, 200, 300.0, 1.0), row("tsmpdqn", 1, 200, 500.0, 0.8),
+              row("tsmpdqn", 0, 100, 9e9, 0.0, horizon=10), row("mpdqn", 0, 100, 9e9, 1.0)]
+    points = pt.curve_points(curves, "tsmpdqn")
+    assert [p["x"] for p in points] == [0.0, 100.0, 200.0]
+    assert points[1]["robot_time"] == pytest.approx(200.0) and points[1]["mean"] == pytest.approx(0.4)
+    assert points[1]["std"] == pytest.approx(0.2) and points[1]["seeds"] == 2
+    assert pt.robot_time_to(points, 0.4)["x"] == 100.0  # reaching the threshold counts
+    assert pt.robot_time_to(points, 0.5)["robot_time"] == pytest.approx(400.0)
+    assert pt.robot_time_to(points, 0.95) is None
+    settings = pt.Settings(tmp_path, 200, 2, 100, 1, 60, 60)
+    pt.write_figure(settings, curves)
+    import matplotlib.image
+
+    image = matplotlib.image.imread(tmp_path / "learning_curves.png")
+    assert image.shape[1] > 2 * image.shape[0]  # two panels side by side: primitives, robot time
