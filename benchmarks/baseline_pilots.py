@@ -91,6 +91,13 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "shaped_scaled_4d": {"env_kwargs": {"max_primitives": 20, "rotation_axes": "z", "reward_to_go_discount": 0.95},
                              "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}},
                                              {"peg_envs.wrappers.PotentialShaping": {"scale": 1.0, "gamma": 1.0}}]},
+        # Ablations of the shipped file: each drops one of its three changes and keeps the other two, to tell
+        # which are needed. The full 6-D twist (roll and pitch rates back):
+        "shipped_6d": {"env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
+        # the reward to go undiscounted (the goal reward once per step left):
+        "shipped_undiscounted": {"env_kwargs": {"max_primitives": 20, "rotation_axes": "z"}},
+        # no shaping (the reward scaled only):
+        "shipped_unshaped": {"env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
     },
 }
 

@@ -322,3 +322,33 @@ def test_robot_time_curves_average_seeds_and_find_the_first_point_at_a_threshold
 
     image = matplotlib.image.imread(tmp_path / "learning_curves.png")
     assert image.shape[1] > 2 * image.shape[0]  # two panels side by side: primitives, robot time
+
+
+def test_sac_ablation_pilots_each_drop_one_change_of_the_shipped_file():
+    spec = REPO / "benchmarks" / "baseline_pilots.py"
+    loader = importlib.util.spec_from_file_location("baseline_pilots", spec)
+    assert loader is not None and loader.loader is not None
+    pilots = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(pilots)
+    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+                           ft_actor_steps=1, ft_critic_steps=1)
+    method = pt.METHODS["continuous"]
+
+    def built(variant: str) -> tuple[int, float, list[str]]:
+        overrides = pilots.VARIANTS["continuous"][variant]
+        setup = pt.zoo_setup(method, 20, settings, overrides=dict(overrides) or None)
+        venv = pt.make_venv(setup, method.env_id("square"), 1, 0, evaluation=True)
+        env, names = venv.envs[0], []
+        while hasattr(env, "env"):
+            names.append(type(env).__name__)
+            env = env.env
+        facts = (venv.action_space.shape[0], env.unwrapped.task.reward_to_go_discount, names)
+        venv.close()
+        return facts
+
+    shipped = built("shipped")
+    assert shipped[0] == 4 and shipped[1] == 0.95 and {"ScaleReward", "PotentialShaping"} <= set(shipped[2])
+    assert built("shipped_6d") == (6, shipped[1], shipped[2])
+    assert built("shipped_undiscounted") == (shipped[0], 1.0, shipped[2])
+    unshaped = built("shipped_unshaped")
+    assert unshaped[:2] == shipped[:2] and "PotentialShaping" not in unshaped[2] and "ScaleReward" in unshaped[2]
