@@ -18,8 +18,9 @@ NEEDS_TORCH |= {"optuna", "psycopg", "postgres_server", "hatchling"}  # not inst
 
 #: modules that need torch without importing it, in subprocesses: the examples and the paper-table benchmark
 #: (both train); test_rendering runs tests/render_checks.py in a pytest of its own, which loads tests/conftest.py
-#: (torch) and trains with RL Zoo
-EXCLUDED = {"test_examples.py", "test_paper_table.py", "test_rendering.py"}
+#: (torch) and trains with RL Zoo; test_tuning_protocol loads benchmarks/tuning_protocol.py, which imports the
+#: paper-table script (sb3_hybrid.zoo, yaml)
+EXCLUDED = {"test_examples.py", "test_paper_table.py", "test_rendering.py", "test_tuning_protocol.py"}
 
 
 def imported(node: ast.AST) -> set[str]:

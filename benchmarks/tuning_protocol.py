@@ -65,7 +65,7 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
     return out
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
     parser.add_argument("--n-trials", type=int, default=20, help="Optuna trials per method")
@@ -79,7 +79,11 @@ def main() -> None:
     parser.add_argument("--log-folder", default="logs/tuning")
     parser.add_argument("--study-prefix", default="peg-table")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    args = build_parser().parse_args()
     for cmd in commands(args):
         print(shlex.join(cmd), flush=True)
         if args.dry_run:

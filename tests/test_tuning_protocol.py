@@ -2,24 +2,30 @@
 
 from __future__ import annotations
 
-import re
-import subprocess
+import importlib.util
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "benchmarks" / "tuning_protocol.py"
-TABLE = REPO / "benchmarks" / "paper_table.py"
 
 
-def _run(script: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=300, cwd=REPO)
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(name, module)
+    spec.loader.exec_module(module)
+    return module
 
 
-def _commands(*args: str) -> dict[str, list[str]]:
-    result = _run(SCRIPT, "--dry-run", *args)
-    assert result.returncode == 0, result.stderr
-    commands = [line.split() for line in result.stdout.splitlines() if "rl_zoo3.train" in line]
+# the script imports paper_table (and through it sb3_hybrid.zoo and yaml): not a torch-free test (.ci/torch_free_tests.py)
+protocol = _load("tuning_protocol")
+
+
+def _commands(*argv: str) -> dict[str, list[str]]:
+    commands = protocol.commands(protocol.build_parser().parse_args(["--dry-run", *argv]))
     return {cmd[cmd.index("--algo") + 1]: cmd for cmd in commands}
 
 
@@ -40,7 +46,7 @@ def test_search_is_the_same_for_every_method_but_algorithm_env_and_budget_unit()
         return out
 
     reference = shared(commands["tsmpdqn"])
-    assert ["--n-trials", "3"] == reference[reference.index("--n-trials"):reference.index("--n-trials") + 2]
+    assert reference[reference.index("--n-trials") + 1] == "3"
     for algo, cmd in commands.items():
         assert shared(cmd) == reference, algo
         assert cmd[cmd.index("--seed") + 1] == "100"
@@ -48,19 +54,16 @@ def test_search_is_the_same_for_every_method_but_algorithm_env_and_budget_unit()
         assert commands[algo][commands[algo].index("-n") + 1] == "4000"
 
 
-def test_velocity_budget_is_the_tables_robot_time(tmp_path):
+def test_velocity_budget_is_the_tables_robot_time():
     sac = _commands("--primitives", "30000", "--methods", "continuous")["sac"]
     steps = int(sac[sac.index("-n") + 1])
-    plan = _run(TABLE, "--dry-run", "--results-dir", str(tmp_path), "--only", "method=continuous")
-    assert plan.returncode == 0, plan.stderr
-    match = re.search(r"continuous: (\d+) velocity steps", plan.stdout)
-    assert match is not None, plan.stdout
-    assert steps == int(match.group(1))
+    table = protocol.table
+    settings = table.Settings(REPO / "results", 30_000, 100, 2_500, 20, 2_500, 7_500)
+    assert steps == settings.steps(table.METHODS["continuous"], 30_000)
     # the measured 2.55 s primitive in 0.3 s steps, not the 5 s a primitive may take at most
     assert steps == 255_000
 
 
 def test_evaluation_seeds_are_refused():
-    result = _run(SCRIPT, "--dry-run", "--seed", "3")
-    assert result.returncode != 0
-    assert "--seed 3 is a paper-table evaluation seed" in result.stderr
+    with pytest.raises(SystemExit, match="--seed 3 is a paper-table evaluation seed"):
+        _commands("--seed", "3")
