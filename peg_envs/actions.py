@@ -62,10 +62,9 @@ class VelocityActions(PegEnvBase):
     control_periods: int
     #: the axes the action's angular velocity components turn about, in the order "xyz" (set by the env)
     rotation_axes: str = "xyz"
-    #: their indices in (wx, wy, wz), computed once with ``rotation_axes`` rather than on every step
-    _rotation_index: list[int] = [0, 1, 2]
-
     def _make_action_space(self) -> spaces.Box:
+        # the action's angular components' indices in (wx, wy, wz): derived here, once, not on every step
+        self._rotation_index = ["xyz".index(axis) for axis in self.rotation_axes]
         return spaces.Box(-1.0, 1.0, (3 + len(self.rotation_axes),), dtype=np.float32)
 
     def _act(self, action: Any) -> tuple[PrimitiveResult, str]:

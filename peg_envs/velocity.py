@@ -98,7 +98,6 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
             raise ValueError(f"rotation_axes must be a subset of 'xyz' in that order (e.g. 'z'), got {rotation_axes!r}")
         self.control_periods = control_periods
         self.rotation_axes = rotation_axes
-        self._rotation_index = ["xyz".index(axis) for axis in rotation_axes]
         super().__init__(shape, **env_kwargs)
         self.step_duration = control_periods * self.robot.control_period
         budget = self.max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max
