@@ -167,10 +167,18 @@ def register_samplers(hyperparams_opt_module: ModuleType) -> None:
 
 
 def patch_experiment_manager(exp_manager_module: ModuleType) -> None:
-    """Make ``ExperimentManager`` read our hyperparameter files by default (see :func:`default_config`).
+    """Make ``ExperimentManager`` read our hyperparameter files by default and evaluate on the env it trains on.
 
     RL Zoo builds the path of its own file in ``__init__`` from the package folder, with no setting to point
-    elsewhere, so ``__init__`` is wrapped: a ``--conf-file`` the user gives is left alone.
+    elsewhere, so ``__init__`` is wrapped: a ``--conf-file`` the user gives is left alone (see
+    :func:`default_config`).
+
+    RL Zoo 2.9 also builds its evaluation envs (``--eval-freq``, and every ``-optimize`` trial) without the
+    ``env_kwargs`` of the hyperparameter file when none are given on the command line: it copies the command
+    line's before reading the file. A model trained on ``PegSquareVelocity-v0`` with the file's 4-D twist then
+    failed its first evaluation on the default 6-D one, and a file's horizon or reward setting was silently not
+    the one evaluated. ``_preprocess_hyperparams`` is wrapped to give the evaluation envs the training envs'
+    keywords unless ``--eval-env-kwargs`` was given.
 
     :param exp_manager_module: the module ``rl_zoo3.exp_manager``
     """
@@ -179,6 +187,7 @@ def patch_experiment_manager(exp_manager_module: ModuleType) -> None:
     if getattr(original_init, "_sb3_hybrid_patched", False):
         return
     signature = inspect.signature(original_init)
+    original_preprocess = manager._preprocess_hyperparams
 
     @functools.wraps(original_init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -186,8 +195,16 @@ def patch_experiment_manager(exp_manager_module: ModuleType) -> None:
         if signature.bind(self, *args, **kwargs).arguments.get("config") is None:
             self.config = default_config(self.algo, self.env_name.gym_id, self.config)
 
+    @functools.wraps(original_preprocess)
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+        processed = original_preprocess(self, hyperparams)
+        if getattr(self, "_eval_env_kwargs_args", None) is None:
+            self.eval_env_kwargs = self.env_kwargs
+        return processed
+
     __init__._sb3_hybrid_patched = True  # type: ignore[attr-defined]
     manager.__init__ = __init__
+    manager._preprocess_hyperparams = _preprocess_hyperparams
 
 
 def register() -> None:

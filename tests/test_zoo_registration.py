@@ -111,3 +111,36 @@ def test_samplers_give_constructor_arguments():
         # --trial-id re-creates the arguments from the stored params
         assert zoo.convert_hybrid_params(trial.params) == kwargs
         zoo.ALGORITHMS[algo]("MlpPolicy", "PegSquare-v0", **kwargs)
+
+
+@pytest.mark.parametrize("eval_env_kwargs", [None, {"max_primitives": 10}])
+def test_evaluation_env_gets_the_files_env_kwargs(eval_env_kwargs, tmp_path):
+    # RL Zoo 2.9 alone evaluates on the env's defaults: a 6-D twist for sac.yml's 4-D one, so the first
+    # --eval-freq evaluation (or any -optimize trial) of a velocity model failed
+    import argparse
+
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    zoo.register()
+    manager = ExperimentManager(
+        argparse.Namespace(),
+        "sac",
+        "PegSquareVelocity-v0",
+        str(tmp_path),
+        n_timesteps=10,
+        eval_freq=5,
+        verbose=0,
+        eval_env_kwargs=eval_env_kwargs,
+    )
+    hyperparams, _ = manager.read_hyperparameters()
+    manager._preprocess_hyperparams(hyperparams)
+    train_env = manager.create_envs(1, no_log=True)
+    eval_env = manager.create_envs(1, eval_env=True)
+    if eval_env_kwargs is None:
+        assert manager.eval_env_kwargs == manager.env_kwargs and manager.env_kwargs["rotation_axes"] == "z"
+        assert eval_env.action_space == train_env.action_space and eval_env.action_space.shape == (4,)
+    else:  # an explicit --eval-env-kwargs is kept as given
+        assert manager.eval_env_kwargs == eval_env_kwargs
+        assert eval_env.action_space.shape == (6,)
+    train_env.close()
+    eval_env.close()
