@@ -13,19 +13,30 @@ trial and a table cell of the same ``--primitives`` give SAC the same steps. Tri
     python benchmarks/tuning_protocol.py --dry-run            # print the four commands
     python benchmarks/tuning_protocol.py --methods discrete    # run one method's search
     python benchmarks/tuning_protocol.py --n-trials 2 --primitives 2000 --methods tsmpdqn   # one cheap pilot
+    python benchmarks/tuning_protocol.py --shipped            # each shipped file through the same trial
+    python benchmarks/tuning_protocol.py --report results/baselines/tuning_search.md
 
-Each search writes its best hyperparameters under ``<log-folder>/<algo>/report_<env>_*``; copy them into
-``hyperparams/<algo>.yml`` by hand, with the search's id beside the change.
+Each search writes its trials under ``<log-folder>/<algo>/report_<env>_*.csv``. ``--shipped`` trains each
+method's file as it ships under the protocol of one trial (same budget, evaluations, episodes and seed, no
+search), so that a search's best value has a reference in the same units: the objective is RL Zoo's, the mean
+evaluation return of the trial's last evaluation, in each method's own reward (SAC's is shaped and scaled by
+its file), so values compare within a method, not across methods. ``--report`` tables both. Copy a better
+trial into ``hyperparams/<algo>.yml`` by hand, with the search's id beside the change, and only after it has
+beaten the shipped file at the table's budget on a tuning seed: a search below that budget ranks how fast a
+setting learns, not where it ends.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import shlex
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_table as table  # a sibling script, not a package
@@ -65,6 +76,63 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
     return out
 
 
+def shipped_commands(args: argparse.Namespace) -> list[list[str]]:
+    """Each selected method's shipped file trained as one trial of the search would be, without the search."""
+    if args.seed in EVALUATION_SEEDS:
+        raise SystemExit(f"--seed {args.seed} is a paper-table evaluation seed; tune on seeds >= 100")
+    out = []
+    for method in args.methods:
+        algo, env_id = METHODS[method]
+        budget = velocity_steps(args.primitives) if method == "continuous" else args.primitives
+        out.append([
+            sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "-n", str(budget),
+            # RL Zoo's trials evaluate every n_timesteps // n_evaluations steps, the last at the end
+            "--eval-freq", str(budget // args.n_evaluations), "--eval-episodes", str(args.eval_episodes),
+            "--seed", str(args.seed), "--num-threads", "1", "-f", str(Path(args.log_folder) / "shipped"),
+        ])
+    return out
+
+
+def _latest(paths: list[Path]) -> Path | None:
+    return max(paths, key=lambda path: path.stat().st_mtime) if paths else None
+
+
+def report(log_folder: Path, methods: list[str]) -> str:
+    """A markdown table of each method's search (trials, best value and its parameters) and its shipped file's value."""
+    lines = ["| method | trials complete / pruned | search time | best value (trial) | shipped file's value | "
+             "best trial's parameters |", "|---|---|---|---|---|---|"]
+    for method in methods:
+        algo, env_id = METHODS[method]
+        found = _latest(list((log_folder / algo).glob(f"report_{env_id}_*.csv")))
+        trials = list(csv.DictReader(found.open())) if found else []
+        complete = [t for t in trials if t["state"] == "COMPLETE"]
+        pruned = sum(t["state"] == "PRUNED" for t in trials)
+        seconds = sum(_seconds(t["duration"]) for t in trials if t["duration"])
+        best = max(complete, key=lambda t: float(t["value"])) if complete else None
+        shipped = _latest(list((log_folder / "shipped" / algo).glob(f"{env_id}_*/evaluations.npz")))
+        shipped_value = f"{np.load(shipped)['results'][-1].mean():.4g}" if shipped else "not run"
+        params = ", ".join(f"{k.removeprefix('params_')}={_short(v)}" for k, v in (best or {}).items()
+                           if k.startswith("params_"))
+        best_text = f"{float(best['value']):.4g} ({best['number']})" if best else "none"
+        lines.append(f"| {method} ({algo}) | {len(complete)} / {pruned} | {seconds / 60:.1f} min | {best_text} | "
+                     f"{shipped_value} | {params} |")
+    return "\n".join(lines) + "\n"
+
+
+def _seconds(duration: str) -> float:
+    """Seconds of a pandas timedelta as Optuna's report writes it: ``0 days 00:01:02.5``."""
+    days, clock = duration.split(" days ")
+    hours, minutes, seconds = clock.split(":")
+    return ((int(days) * 24 + int(hours)) * 60 + int(minutes)) * 60 + float(seconds)
+
+
+def _short(value: str) -> str:
+    try:
+        return f"{float(value):.3g}"
+    except ValueError:
+        return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
@@ -78,13 +146,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=100, help="training seed of every trial (>= 100)")
     parser.add_argument("--log-folder", default="logs/tuning")
     parser.add_argument("--study-prefix", default="peg-table")
+    parser.add_argument("--shipped", action="store_true", help="train each shipped file as one trial, no search")
+    parser.add_argument("--report", type=Path, metavar="FILE", help="write the table of searches; run nothing")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     return parser
 
 
 def main() -> None:
     args = build_parser().parse_args()
-    for cmd in commands(args):
+    if args.report is not None:
+        text = report(Path(args.log_folder), args.methods)
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(text)
+        print(text, end="")
+        return
+    for cmd in shipped_commands(args) if args.shipped else commands(args):
         print(shlex.join(cmd), flush=True)
         if args.dry_run:
             continue

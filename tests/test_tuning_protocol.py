@@ -67,3 +67,37 @@ def test_velocity_budget_is_the_tables_robot_time():
 def test_evaluation_seeds_are_refused():
     with pytest.raises(SystemExit, match="--seed 3 is a paper-table evaluation seed"):
         _commands("--seed", "3")
+
+
+def test_shipped_run_is_one_trial_without_the_search():
+    args = protocol.build_parser().parse_args(["--primitives", "4000", "--n-evaluations", "4", "--eval-episodes", "10"])
+    searches = {cmd[cmd.index("--algo") + 1]: cmd for cmd in protocol.commands(args)}
+    for cmd in protocol.shipped_commands(args):
+        algo = cmd[cmd.index("--algo") + 1]
+        search = searches[algo]
+        assert "-optimize" not in cmd and "-optimize" in search
+        for flag in ("--env", "-n", "--eval-episodes", "--seed", "--num-threads"):
+            assert cmd[cmd.index(flag) + 1] == search[search.index(flag) + 1], (algo, flag)
+        # the trial's evaluation points: every n_timesteps // n_evaluations steps
+        assert int(cmd[cmd.index("--eval-freq") + 1]) * 4 == int(cmd[cmd.index("-n") + 1])
+
+
+def test_report_tables_each_search_and_the_shipped_value(tmp_path):
+    import numpy as np
+
+    (tmp_path / "dqn").mkdir()
+    (tmp_path / "dqn" / "report_PegSquareDiscrete-v0_3-trials-4000-tpe-median_1.csv").write_text(
+        ",number,value,datetime_start,datetime_complete,duration,params_learning_rate,params_net_arch,state\n"
+        "0,0,0.25,a,b,0 days 00:02:00.5,0.0001,big,COMPLETE\n"
+        "1,1,0.75,a,b,0 days 01:00:00,0.002,small,COMPLETE\n"
+        "2,2,,a,b,0 days 00:00:59.5,0.01,small,PRUNED\n"
+    )
+    run = tmp_path / "shipped" / "dqn" / "PegSquareDiscrete-v0_1"
+    run.mkdir(parents=True)
+    np.savez(run / "evaluations.npz", results=np.array([[0.0, 0.0], [0.5, 0.25]]))
+    table = protocol.report(tmp_path, ["discrete", "tsmpdqn"])
+    discrete = next(line for line in table.splitlines() if line.startswith("| discrete"))
+    cells = [cell.strip() for cell in discrete.split("|")[1:-1]]
+    assert cells[1:5] == ["2 / 1", "63.0 min", "0.75 (1)", "0.375"]
+    assert cells[5] == "learning_rate=0.002, net_arch=small"
+    assert "| tsmpdqn (tsmpdqn) | 0 / 0 | 0.0 min | none | not run |" in table
