@@ -58,14 +58,18 @@ def velocity_steps(primitives: int) -> int:
                           ft_actor_steps=0, ft_critic_steps=0).steps(table.METHODS["continuous"], primitives)
 
 
-def commands(args: argparse.Namespace) -> list[list[str]]:
-    """The RL Zoo command of each selected method, identical but for algorithm, env and budget unit."""
+def _budgets(args: argparse.Namespace) -> list[tuple[str, str, int]]:
+    """(algorithm, env id, per-trial budget in that env's steps) of each selected method; refuses evaluation seeds."""
     if args.seed in EVALUATION_SEEDS:
         raise SystemExit(f"--seed {args.seed} is a paper-table evaluation seed; tune on seeds >= 100")
+    return [(*METHODS[method], velocity_steps(args.primitives) if method == "continuous" else args.primitives)
+            for method in args.methods]
+
+
+def commands(args: argparse.Namespace) -> list[list[str]]:
+    """The RL Zoo command of each selected method, identical but for algorithm, env and budget unit."""
     out = []
-    for method in args.methods:
-        algo, env_id = METHODS[method]
-        budget = velocity_steps(args.primitives) if method == "continuous" else args.primitives
+    for method, (algo, env_id, budget) in zip(args.methods, _budgets(args), strict=True):
         out.append([
             sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "-n", str(budget), "-optimize",
             "--n-trials", str(args.n_trials), "--n-jobs", "1", "--sampler", args.sampler, "--pruner", args.pruner,
@@ -78,12 +82,8 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
 
 def shipped_commands(args: argparse.Namespace) -> list[list[str]]:
     """Each selected method's shipped file trained as one trial of the search would be, without the search."""
-    if args.seed in EVALUATION_SEEDS:
-        raise SystemExit(f"--seed {args.seed} is a paper-table evaluation seed; tune on seeds >= 100")
     out = []
-    for method in args.methods:
-        algo, env_id = METHODS[method]
-        budget = velocity_steps(args.primitives) if method == "continuous" else args.primitives
+    for algo, env_id, budget in _budgets(args):
         out.append([
             sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "-n", str(budget),
             # RL Zoo's trials evaluate every n_timesteps // n_evaluations steps, the last at the end
