@@ -10,6 +10,13 @@ trial and a table cell of the same ``--primitives`` give SAC the same steps. Tri
 (100 and up; seeds 0-4 are the paper-table evaluation seeds, never used to tune). One command runs at a time
 (``--n-jobs 1``, one torch thread), as a 2-core machine allows.
 
+A search is resumable: each method's study is an Optuna journal, ``<log-folder>/<study-prefix>-<method>.log``,
+and RL Zoo runs trials until the study holds ``--n-trials`` (``--max-total-trials``), so rerunning the same
+command after an interruption runs only the trials still missing (the killed run's unfinished trial is marked
+failed and run again). A resumed search seeds RL Zoo (its sampler and its process) with ``--seed`` plus the
+trials already run, so that the sampler draws new settings instead of the first ones again; RL Zoo does not seed
+the trials themselves (``seed=None``), so no trial had a seed of its own to keep.
+
     python benchmarks/tuning_protocol.py --dry-run            # print the four commands
     python benchmarks/tuning_protocol.py --methods discrete    # run one method's search
     python benchmarks/tuning_protocol.py --n-trials 2 --primitives 2000 --methods tsmpdqn   # one cheap pilot
@@ -35,8 +42,13 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import optuna
+from optuna.storages import JournalStorage
+from optuna.storages.journal import JournalFileBackend
+from optuna.trial import TrialState
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_table as table  # a sibling script, not a package
@@ -66,16 +78,47 @@ def _budgets(args: argparse.Namespace) -> list[tuple[str, str, int]]:
             for method in args.methods]
 
 
-def commands(args: argparse.Namespace) -> list[list[str]]:
-    """The RL Zoo command of each selected method, identical but for algorithm, env and budget unit."""
+def journal(args: argparse.Namespace, method: str) -> Path:
+    """The Optuna journal of ``method``'s search: where its trials are kept between sittings."""
+    return Path(args.log_folder) / f"{args.study_prefix}-{method}.log"
+
+
+def _load_study(path: Path, name: str) -> optuna.Study | None:
+    if not path.is_file():
+        return None
+    return optuna.load_study(study_name=name, storage=JournalStorage(JournalFileBackend(str(path))))
+
+
+def trials_run(args: argparse.Namespace, method: str, *, fail_unfinished: bool = False) -> int:
+    """Finished (complete or pruned) trials of ``method``'s study; ``fail_unfinished`` first marks the trials a
+    killed run left running as failed (one search runs at a time, so no other worker owns them)."""
+    study = _load_study(journal(args, method), f"{args.study_prefix}-{method}")
+    if study is None:
+        return 0
+    if fail_unfinished:
+        for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+
+
+def commands(args: argparse.Namespace, done: dict[str, int] | None = None) -> list[list[str]]:
+    """The RL Zoo command of each selected method, identical but for algorithm, env and budget unit.
+
+    :param done: trials each method's study already holds (a resumed search); a method with all its trials is left out
+    """
     out = []
     for method, (algo, env_id, budget) in zip(args.methods, _budgets(args), strict=True):
+        already = (done or {}).get(method, 0)
+        if already >= args.n_trials:
+            continue
         out.append([
             sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "-n", str(budget), "-optimize",
-            "--n-trials", str(args.n_trials), "--n-jobs", "1", "--sampler", args.sampler, "--pruner", args.pruner,
+            "--n-trials", str(args.n_trials), "--max-total-trials", str(args.n_trials), "--n-jobs", "1",
+            "--sampler", args.sampler, "--pruner", args.pruner,
             "--n-startup-trials", str(args.n_startup_trials), "--n-evaluations", str(args.n_evaluations),
-            "--eval-episodes", str(args.eval_episodes), "--seed", str(args.seed), "--num-threads", "1",
-            "-f", args.log_folder, "--study-name", f"{args.study_prefix}-{method}", "--no-optim-plots",
+            "--eval-episodes", str(args.eval_episodes), "--seed", str(args.seed + already), "--num-threads", "1",
+            "-f", args.log_folder, "--storage", str(journal(args, method)), "--study-name", f"{args.study_prefix}-{method}",
+            "--no-optim-plots",
         ])
     return out
 
@@ -97,23 +140,36 @@ def _latest(paths: list[Path]) -> Path | None:
     return max(paths, key=lambda path: path.stat().st_mtime) if paths else None
 
 
-def report(log_folder: Path, methods: list[str]) -> str:
+def _search_trials(log_folder: Path, study_prefix: str, method: str) -> list[dict[str, Any]]:
+    """The trials of ``method``'s search as (number, state, value, seconds, params) dicts: from its journal, or
+    else from the newest report RL Zoo wrote at the end of a search run without one (in memory)."""
+    study = _load_study(log_folder / f"{study_prefix}-{method}.log", f"{study_prefix}-{method}")
+    if study is not None:
+        return [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
+                 "seconds": t.duration.total_seconds() if t.duration else 0.0} for t in study.get_trials(deepcopy=False)]
+    algo, env_id = METHODS[method]
+    found = _latest(list((log_folder / algo).glob(f"report_{env_id}_*.csv")))
+    rows = list(csv.DictReader(found.open())) if found else []
+    return [{"number": int(r["number"]), "state": r["state"], "value": float(r["value"]) if r["value"] else None,
+             "params": {k.removeprefix("params_"): v for k, v in r.items() if k.startswith("params_")},
+             "seconds": _seconds(r["duration"]) if r["duration"] else 0.0} for r in rows]
+
+
+def report(log_folder: Path, methods: list[str], study_prefix: str = "peg-table") -> str:
     """A markdown table of each method's search (trials, best value and its parameters) and its shipped file's value."""
     lines = ["| method | trials complete / pruned | search time | best value (trial) | shipped file's value | "
              "best trial's parameters |", "|---|---|---|---|---|---|"]
     for method in methods:
         algo, env_id = METHODS[method]
-        found = _latest(list((log_folder / algo).glob(f"report_{env_id}_*.csv")))
-        trials = list(csv.DictReader(found.open())) if found else []
+        trials = _search_trials(log_folder, study_prefix, method)
         complete = [t for t in trials if t["state"] == "COMPLETE"]
         pruned = sum(t["state"] == "PRUNED" for t in trials)
-        seconds = sum(_seconds(t["duration"]) for t in trials if t["duration"])
-        best = max(complete, key=lambda t: float(t["value"])) if complete else None
+        seconds = sum(t["seconds"] for t in trials)
+        best = max(complete, key=lambda t: t["value"]) if complete else None
         shipped = _latest(list((log_folder / "shipped" / algo).glob(f"{env_id}_*/evaluations.npz")))
         shipped_value = f"{np.load(shipped)['results'][-1].mean():.4g}" if shipped else "not run"
-        params = ", ".join(f"{k.removeprefix('params_')}={_short(v)}" for k, v in (best or {}).items()
-                           if k.startswith("params_"))
-        best_text = f"{float(best['value']):.4g} ({best['number']})" if best else "none"
+        params = ", ".join(f"{k}={_short(v)}" for k, v in best["params"].items()) if best else ""
+        best_text = f"{best['value']:.4g} ({best['number']})" if best else "none"
         lines.append(f"| {method} ({algo}) | {len(complete)} / {pruned} | {seconds / 60:.1f} min | {best_text} | "
                      f"{shipped_value} | {params} |")
     return "\n".join(lines) + "\n"
@@ -126,11 +182,11 @@ def _seconds(duration: str) -> float:
     return ((int(days) * 24 + int(hours)) * 60 + int(minutes)) * 60 + float(seconds)
 
 
-def _short(value: str) -> str:
+def _short(value: Any) -> str:
     try:
         return f"{float(value):.3g}"
-    except ValueError:
-        return value
+    except (TypeError, ValueError):
+        return str(value)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -160,7 +216,15 @@ def main() -> None:
         args.report.write_text(text)
         print(text, end="")
         return
-    for cmd in shipped_commands(args) if args.shipped else commands(args):
+    if args.shipped:
+        todo = shipped_commands(args)
+    else:
+        done = {m: trials_run(args, m, fail_unfinished=not args.dry_run) for m in args.methods}
+        for method, count in done.items():
+            if count:
+                print(f"# {method}: {count} of {args.n_trials} trials already in {journal(args, method)}", flush=True)
+        todo = commands(args, done)
+    for cmd in todo:
         print(shlex.join(cmd), flush=True)
         if args.dry_run:
             continue

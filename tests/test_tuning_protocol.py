@@ -32,7 +32,7 @@ def _commands(*argv: str) -> dict[str, list[str]]:
 def test_search_is_the_same_for_every_method_but_algorithm_env_and_budget_unit():
     commands = _commands("--primitives", "4000", "--n-trials", "3")
     assert sorted(commands) == ["dqn", "mpdqn", "sac", "tsmpdqn"]
-    varying = {"--algo", "--env", "-n", "--study-name"}
+    varying = {"--algo", "--env", "-n", "--study-name", "--storage"}
 
     def shared(cmd: list[str]) -> list[str]:
         out, skip = [], False
@@ -101,3 +101,37 @@ def test_report_tables_each_search_and_the_shipped_value(tmp_path):
     assert cells[1:5] == ["2 / 1", "63.0 min", "0.75 (1)", "0.375"]
     assert cells[5] == "learning_rate=0.002, net_arch=small"
     assert "| tsmpdqn (tsmpdqn) | 0 / 0 | 0.0 min | none | not run |" in table
+
+
+def test_resumed_search_runs_only_the_missing_trials_with_new_sampler_draws(tmp_path):
+    args = protocol.build_parser().parse_args(["--n-trials", "6", "--log-folder", str(tmp_path)])
+    commands = {cmd[cmd.index("--algo") + 1]: cmd for cmd in protocol.commands(args, {"tsmpdqn": 3, "mpdqn": 6})}
+    assert sorted(commands) == ["dqn", "sac", "tsmpdqn"]  # mpdqn's study is full
+    resumed, fresh = commands["tsmpdqn"], commands["dqn"]
+    assert resumed[resumed.index("--seed") + 1] == "103" and fresh[fresh.index("--seed") + 1] == "100"
+    assert resumed[resumed.index("--max-total-trials") + 1] == "6"
+    assert resumed[resumed.index("--storage") + 1] == str(tmp_path / "peg-table-tsmpdqn.log")
+
+
+def test_a_killed_runs_trial_is_failed_and_the_journal_is_reported(tmp_path):
+    optuna = pytest.importorskip("optuna")
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    from optuna.trial import TrialState
+
+    args = protocol.build_parser().parse_args(["--log-folder", str(tmp_path)])
+    storage = JournalStorage(JournalFileBackend(str(protocol.journal(args, "tsmpdqn"))))
+    study = optuna.create_study(storage=storage, study_name="peg-table-tsmpdqn", direction="maximize")
+    for value in (2.0, 5.0):
+        trial = study.ask()
+        trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True)
+        study.tell(trial, value)
+    study.tell(study.ask(), state=TrialState.PRUNED)
+    study.ask()  # the trial a killed run left running
+    assert protocol.trials_run(args, "tsmpdqn") == 3
+    assert protocol.trials_run(args, "tsmpdqn", fail_unfinished=True) == 3
+    assert [t.state for t in study.get_trials()][-1] == TrialState.FAIL
+    assert protocol.trials_run(args, "mpdqn") == 0
+    line = next(row for row in protocol.report(tmp_path, ["tsmpdqn"]).splitlines() if row.startswith("| tsmpdqn"))
+    cells = [cell.strip() for cell in line.split("|")[1:-1]]
+    assert cells[1] == "2 / 1" and cells[3] == "5 (1)" and cells[5].startswith("learning_rate=")
