@@ -167,12 +167,21 @@ def report(log_folder: Path, methods: list[str], study_prefix: str = "peg-table"
         seconds = sum(t["seconds"] for t in trials)
         best = max(complete, key=lambda t: t["value"]) if complete else None
         shipped = _latest(list((log_folder / "shipped" / algo).glob(f"{env_id}_*/evaluations.npz")))
-        shipped_value = f"{np.load(shipped)['results'][-1].mean():.4g}" if shipped else "not run"
+        shipped_value = _shipped_value(shipped) if shipped else "not run"
         params = ", ".join(f"{k}={_short(v)}" for k, v in best["params"].items()) if best else ""
         best_text = f"{best['value']:.4g} ({best['number']})" if best else "none"
         lines.append(f"| {method} ({algo}) | {len(complete)} / {pruned} | {seconds / 60:.1f} min | {best_text} | "
                      f"{shipped_value} | {params} |")
     return "\n".join(lines) + "\n"
+
+
+def _shipped_value(evaluations: Path) -> str:
+    """The last evaluation's mean return of a shipped run and, where the env reports it, its success rate."""
+    data = np.load(evaluations)
+    text = f"{data['results'][-1].mean():.4g}"
+    if "successes" in data and len(data["successes"]):
+        text += f" ({data['successes'][-1].mean():.0%} success)"
+    return text
 
 
 def _seconds(duration: str) -> float:

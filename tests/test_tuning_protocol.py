@@ -94,11 +94,12 @@ def test_report_tables_each_search_and_the_shipped_value(tmp_path):
     )
     run = tmp_path / "shipped" / "dqn" / "PegSquareDiscrete-v0_1"
     run.mkdir(parents=True)
-    np.savez(run / "evaluations.npz", results=np.array([[0.0, 0.0], [0.5, 0.25]]))
+    np.savez(run / "evaluations.npz", results=np.array([[0.0, 0.0], [0.5, 0.25]]),
+             successes=np.array([[False, False], [True, False]]))
     table = protocol.report(tmp_path, ["discrete", "tsmpdqn"])
     discrete = next(line for line in table.splitlines() if line.startswith("| discrete"))
     cells = [cell.strip() for cell in discrete.split("|")[1:-1]]
-    assert cells[1:5] == ["2 / 1", "63.0 min", "0.75 (1)", "0.375"]
+    assert cells[1:5] == ["2 / 1", "63.0 min", "0.75 (1)", "0.375 (50% success)"]
     assert cells[5] == "learning_rate=0.002, net_arch=small"
     assert "| tsmpdqn (tsmpdqn) | 0 / 0 | 0.0 min | none | not run |" in table
 
