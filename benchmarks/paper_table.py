@@ -609,6 +609,13 @@ def run_cell(cell: Cell, settings: Settings) -> tuple[str, str]:
     except BlockingIOError:
         lock.close()
         return "skipped", "running in another process"
+    # A process plans its queue once; another may have finished this cell since (and released the lock): two
+    # processes that finished their cells together each started the other's cell again.
+    with results_lock(settings):
+        done_keys = {_table_key(r) for r in read_csv(settings.table_csv)}
+    if all(k in done_keys for k in cell.row_keys()):
+        lock.close()
+        return "skipped", "finished in another process"
     start = time.perf_counter()
     try:
         with open(settings.logs_dir / f"{cell.name}.log", "w") as log, \

@@ -95,6 +95,18 @@ def test_rerun_skips_finished_cell(trained):
     assert (results / "models" / "tsmpdqn_H10_seed0.zip").stat().st_mtime_ns == model_mtime
 
 
+def test_cell_finished_by_another_process_after_this_ones_plan_is_not_run_again(trained):
+    # two processes that finish their cells together each find the other's cell unlocked when they reach it in
+    # their queue (planned before it was done): the rows decide, not the lock
+    results, _ = trained
+    before = (results / "paper_table.csv").read_bytes()
+    log = results / "logs" / "tsmpdqn_H10_seed0.log"
+    log_before = log.read_bytes()
+    settings = pt.Settings(results, 200, 2, 100, 1, 100, 100)
+    assert pt.run_cell(pt.Cell("tsmpdqn", 10, 0), settings) == ("skipped", "finished in another process")
+    assert (results / "paper_table.csv").read_bytes() == before and log.read_bytes() == log_before
+
+
 def test_dry_run_prints_plan_and_trains_nothing(tmp_path):
     done = _run("--dry-run", "--results-dir", str(tmp_path))
     assert done.returncode == 0, done.stderr
