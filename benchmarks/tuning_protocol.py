@@ -220,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main() -> None:
     args = build_parser().parse_args()
     if args.report is not None:
-        text = report(Path(args.log_folder), args.methods)
+        text = report(Path(args.log_folder), args.methods, args.study_prefix)
         args.report.parent.mkdir(parents=True, exist_ok=True)
         args.report.write_text(text)
         print(text, end="")
