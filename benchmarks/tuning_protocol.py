@@ -78,21 +78,35 @@ def _budgets(args: argparse.Namespace) -> list[tuple[str, str, int]]:
             for method in args.methods]
 
 
+#: where ``--shipped`` runs go, under the log folder
+SHIPPED_FOLDER = "shipped"
+
+
+def _study_name(study_prefix: str, method: str) -> str:
+    return f"{study_prefix}-{method}"
+
+
+def _journal_path(log_folder: Path, study_prefix: str, method: str) -> Path:
+    return log_folder / f"{_study_name(study_prefix, method)}.log"
+
+
 def journal(args: argparse.Namespace, method: str) -> Path:
     """The Optuna journal of ``method``'s search: where its trials are kept between sittings."""
-    return Path(args.log_folder) / f"{args.study_prefix}-{method}.log"
+    return _journal_path(Path(args.log_folder), args.study_prefix, method)
 
 
-def _load_study(path: Path, name: str) -> optuna.Study | None:
+def _load_study(log_folder: Path, study_prefix: str, method: str) -> optuna.Study | None:
+    path = _journal_path(log_folder, study_prefix, method)
     if not path.is_file():
         return None
-    return optuna.load_study(study_name=name, storage=JournalStorage(JournalFileBackend(str(path))))
+    storage = JournalStorage(JournalFileBackend(str(path)))
+    return optuna.load_study(study_name=_study_name(study_prefix, method), storage=storage)
 
 
 def trials_run(args: argparse.Namespace, method: str, *, fail_unfinished: bool = False) -> int:
     """Finished (complete or pruned) trials of ``method``'s study; ``fail_unfinished`` first marks the trials a
     killed run left running as failed (one search runs at a time, so no other worker owns them)."""
-    study = _load_study(journal(args, method), f"{args.study_prefix}-{method}")
+    study = _load_study(Path(args.log_folder), args.study_prefix, method)
     if study is None:
         return 0
     if fail_unfinished:
@@ -117,8 +131,8 @@ def commands(args: argparse.Namespace, done: dict[str, int] | None = None) -> li
             "--sampler", args.sampler, "--pruner", args.pruner,
             "--n-startup-trials", str(args.n_startup_trials), "--n-evaluations", str(args.n_evaluations),
             "--eval-episodes", str(args.eval_episodes), "--seed", str(args.seed + already), "--num-threads", "1",
-            "-f", args.log_folder, "--storage", str(journal(args, method)), "--study-name", f"{args.study_prefix}-{method}",
-            "--no-optim-plots",
+            "-f", args.log_folder, "--storage", str(journal(args, method)),
+            "--study-name", _study_name(args.study_prefix, method), "--no-optim-plots",
         ])
     return out
 
@@ -131,7 +145,7 @@ def shipped_commands(args: argparse.Namespace) -> list[list[str]]:
             sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "-n", str(budget),
             # RL Zoo's trials evaluate every n_timesteps // n_evaluations steps, the last at the end
             "--eval-freq", str(budget // args.n_evaluations), "--eval-episodes", str(args.eval_episodes),
-            "--seed", str(args.seed), "--num-threads", "1", "-f", str(Path(args.log_folder) / "shipped"),
+            "--seed", str(args.seed), "--num-threads", "1", "-f", str(Path(args.log_folder) / SHIPPED_FOLDER),
         ])
     return out
 
@@ -143,7 +157,7 @@ def _latest(paths: list[Path]) -> Path | None:
 def _search_trials(log_folder: Path, study_prefix: str, method: str) -> list[dict[str, Any]]:
     """The trials of ``method``'s search as (number, state, value, seconds, params) dicts: from its journal, or
     else from the newest report RL Zoo wrote at the end of a search run without one (in memory)."""
-    study = _load_study(log_folder / f"{study_prefix}-{method}.log", f"{study_prefix}-{method}")
+    study = _load_study(log_folder, study_prefix, method)
     if study is not None:
         return [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
                  "seconds": t.duration.total_seconds() if t.duration else 0.0} for t in study.get_trials(deepcopy=False)]
@@ -166,7 +180,7 @@ def report(log_folder: Path, methods: list[str], study_prefix: str = "peg-table"
         pruned = sum(t["state"] == "PRUNED" for t in trials)
         seconds = sum(t["seconds"] for t in trials)
         best = max(complete, key=lambda t: t["value"]) if complete else None
-        shipped = _latest(list((log_folder / "shipped" / algo).glob(f"{env_id}_*/evaluations.npz")))
+        shipped = _latest(list((log_folder / SHIPPED_FOLDER / algo).glob(f"{env_id}_*/evaluations.npz")))
         shipped_value = _shipped_value(shipped) if shipped else "not run"
         params = ", ".join(f"{k}={_short(v)}" for k, v in best["params"].items()) if best else ""
         best_text = f"{best['value']:.4g} ({best['number']})" if best else "none"
