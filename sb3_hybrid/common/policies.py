@@ -78,6 +78,10 @@ class ParameterActor(BasePolicy):
         self.mu = nn.Sequential(
             *create_mlp(features_dim, layout.n_parameters, net_arch, activation_fn, squash_output=squash_output)
         )
+        #: whether :meth:`forward_saving` and :meth:`backward_saved` can run (``mu`` is biased Linear layers and
+        #: activations with a known backward, and the features extractor has no weights to train); else the
+        #: actor loss goes through autograd
+        self.manual_gradients = _is_plain_mlp(self.mu) and not any(p.requires_grad for p in features_extractor.parameters())
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -92,10 +96,67 @@ class ParameterActor(BasePolicy):
         return data
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
+        if not th.is_grad_enabled() and self.manual_gradients:
+            # Acting and the Q target: the same addmm calls as nn.Linear's, without a module call per layer.
+            return self.forward_saving(obs)[0]
         return self.mu(self.extract_features(obs, self.features_extractor))
+
+    @th.no_grad()
+    def forward_saving(self, obs: PyTorchObs) -> tuple[th.Tensor, list[th.Tensor]]:
+        """The scaled parameters (B, P), and what :meth:`backward_saved` needs: each layer's input and each
+        activation's output, in the order of ``mu``. Only where :attr:`manual_gradients` holds."""
+        hidden = self.extract_features(obs, self.features_extractor)
+        saved = []
+        for module in self.mu._modules.values():
+            if isinstance(module, nn.Linear):
+                saved.append(hidden)
+                hidden = th.addmm(module.bias, hidden, module.weight.t())
+            else:
+                hidden = _ACTIVATION_FORWARD_INPLACE[type(module)](hidden)
+                saved.append(hidden)
+        return hidden, saved
+
+    @th.no_grad()
+    def backward_saved(self, saved: list[th.Tensor], output_grad: th.Tensor) -> None:
+        """Backpropagate ``output_grad`` (B, P), a gradient w.r.t. the output of :meth:`forward_saving`, into the
+        weights of ``mu``: added to each trainable weight's ``.grad``, as ``output.backward(output_grad)`` would add
+        it (with the same matmuls as autograd's, so the same numbers).
+
+        :param saved: what :meth:`forward_saving` returned with that output
+        :param output_grad: the gradient of the loss w.r.t. the actor's output
+        """
+        grad = output_grad
+        modules = list(self.mu._modules.values())
+        for index in reversed(range(len(modules))):
+            module, tensor = modules[index], saved[index]
+            if isinstance(module, nn.Linear):
+                if module.weight.requires_grad:  # as autograd: a frozen weight gets no gradient
+                    _accumulate_grad(module.weight, th.mm(grad.t(), tensor))
+                if module.bias.requires_grad:
+                    _accumulate_grad(module.bias, grad.sum(dim=0))
+                if index > 0:  # the features need no gradient: the extractor has no weights
+                    grad = th.mm(grad, module.weight)
+            else:
+                grad = _ACTIVATION_BACKWARD[type(module)](grad, tensor)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self(observation).clamp(-1.0, 1.0)
+
+
+def _is_plain_mlp(network: nn.Sequential) -> bool:
+    """Whether ``network`` is biased Linear layers and activations whose backward is written out here."""
+    return all(
+        (isinstance(module, nn.Linear) and module.bias is not None) or type(module) in _ACTIVATION_BACKWARD
+        for module in network
+    )
+
+
+def _accumulate_grad(parameter: th.Tensor, gradient: th.Tensor) -> None:
+    """Add ``gradient`` to ``parameter.grad``, as a backward pass does (``None`` counts as zero)."""
+    if parameter.grad is None:
+        parameter.grad = gradient
+    else:
+        parameter.grad += gradient
 
 
 def _relu_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
@@ -302,10 +363,7 @@ class MultiPassQEnsemble(nn.Module):
         owners = [p for pair in zip(reversed(self._hidden_weights()), reversed(biases[1:]), strict=True) for p in pair]
         owners += [self.state_weight, self.parameter_weight, biases[0]]
         for param, value in zip(owners, grads, strict=True):
-            if param.grad is None:
-                param.grad = value
-            else:
-                param.grad += value
+            _accumulate_grad(param, value)
         return loss, mean_q, feature_grad
 
     def _regression_gradients(

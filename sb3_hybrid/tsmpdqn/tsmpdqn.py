@@ -433,31 +433,46 @@ class TSMPDQN(OffPolicyAlgorithm):
         # The env steps with its own form; the buffer keeps the flat row.
         return [self.action_form.to_env(k, x) for k, x in actions], encode_buffer_actions(discrete, scaled)
 
-    def _actor_loss(self, observations: Any) -> tuple[th.Tensor, th.Tensor]:
-        """A loss whose gradient w.r.t. the actor's weights is that of the paper's ``-mean_b sum_k Q_1(s, k, x_k(s))``,
-        and that objective's value (for logging).
+    def _actor_output_gradient(self, observations: Any, parameters: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """The gradient w.r.t. the actor's output ``parameters`` (B, P) of the paper's actor loss
+        ``-mean_b sum_k Q_1(s, k, x_k(s))``, and that loss's value (for logging).
 
-        The Q-network's gradient w.r.t. the parameters, g = dQ/dx, comes from the critic (without the weight
-        gradients the actor does not need); the loss ``sum(c * x)``, with c the gradient the objective sends to
-        the actor output x, then carries exactly that gradient back into the actor.
+        Only dQ/dx is needed from the critic (not its weight gradients); the actor then carries this gradient
+        back into its own weights.
         """
         noise_std = self.policy_noise if self.smooth_actor_loss else 0.0
-        parameters = self.actor(observations)
         if self.parameter_bounding == "tanh":
-            smoothed = self.policy.smooth(parameters.detach(), noise_std, self.noise_clip, clip=False)
+            smoothed = self.policy.smooth(parameters, noise_std, self.noise_clip, clip=False)
             q_value, grad = self.critic.q1_parameter_gradient(observations, smoothed.clamp(-1.0, 1.0))
             # The smoothing clip to [-1, 1] passes the gradient only where it did not bind (as autograd's clamp).
             grad = grad * ((smoothed >= -1.0) & (smoothed <= 1.0))
-            return -(grad * parameters).sum(), -q_value
+            return -grad, -q_value
         # Inverting gradients: take dQ/dx at the unclipped output, then scale it by the room left to the
         # bound it points at (negative past the bound), so that x is pushed back rather than clipped.
         q_value, grad = self.critic.q1_parameter_gradient(
-            observations, self.policy.smooth(parameters.detach(), noise_std, self.noise_clip, clip=False)
+            observations, self.policy.smooth(parameters, noise_std, self.noise_clip, clip=False)
         )
-        bounded = parameters.detach()
-        grad = th.where(grad > 0, grad * (1.0 - bounded) / 2.0, grad * (bounded + 1.0) / 2.0)
-        # grad already carries the batch mean of q_sum: sum here, or the step shrinks with the batch size.
-        return -(grad * parameters).sum(), -q_value
+        grad = th.where(grad > 0, grad * (1.0 - parameters) / 2.0, grad * (parameters + 1.0) / 2.0)
+        # grad already carries the batch mean of q_sum: no mean over the batch here, or the step shrinks with it.
+        return -grad, -q_value
+
+    def _actor_backward(self, observations: Any, actor_parameters: list[th.Tensor]) -> th.Tensor:
+        """Replace the actor's gradients by those of the actor loss; return the loss's value.
+
+        :param observations: the batch's observations
+        :param actor_parameters: the actor's trainable tensors (the features extractor's too, when it has weights)
+        """
+        self.actor.optimizer.zero_grad()
+        if self.actor.manual_gradients:
+            # A plain MLP: its backward written out (the same matmuls autograd runs, without its graph).
+            parameters, saved = self.actor.forward_saving(observations)
+            output_grad, objective = self._actor_output_gradient(observations, parameters)
+            self.actor.backward_saved(saved, output_grad)
+            return objective
+        parameters = self.actor(observations)
+        output_grad, objective = self._actor_output_gradient(observations, parameters.detach())
+        parameters.backward(output_grad, inputs=actor_parameters)
+        return objective
 
     @th.no_grad()
     def _q_target(
@@ -547,10 +562,7 @@ class TSMPDQN(OffPolicyAlgorithm):
                 self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
-                actor_loss, actor_objective = self._actor_loss(replay_data.observations)
-                actor_losses.append(actor_objective)
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward(inputs=actor_parameters)
+                actor_losses.append(self._actor_backward(replay_data.observations, actor_parameters))
                 th.nn.utils.clip_grad_norm_(actor_parameters, self.max_grad_norm, foreach=True)
                 self.actor.optimizer.step()
                 self._update_targets(target_tensors)
