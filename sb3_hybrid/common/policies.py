@@ -257,11 +257,13 @@ class MultiPassQEnsemble(nn.Module):
 
     def _layers(self, first: th.Tensor, networks: int | None) -> th.Tensor:
         """The output of the first layer ``first`` through the remaining layers."""
+        # Without a graph to keep, each layer's output is activated in place (``first`` is always a fresh tensor).
+        activate = None if th.is_grad_enabled() else _ACTIVATION_FORWARD_INPLACE.get(type(self.activation))
         hidden = first
         for weight, bias in zip(self._hidden_weights(), self._biases()[1:], strict=True):
             if networks is not None:
                 weight, bias = weight[:networks], bias[:networks]
-            hidden = th.baddbmm(bias, self.activation(hidden), weight)
+            hidden = th.baddbmm(bias, self.activation(hidden) if activate is None else activate(hidden), weight)
         return hidden
 
     def forward(self, features: th.Tensor, parameters: th.Tensor, networks: int | None = None) -> th.Tensor:
@@ -283,7 +285,7 @@ class MultiPassQEnsemble(nn.Module):
         # The K passes, each with only its own action's parameters, stacked as K*B rows.
         own_parameters = (parameters.unsqueeze(0) * self.mask.unsqueeze(1)).view(1, k * b, -1)
         own = th.matmul(own_parameters, parameter_weight).view(n, k, b, -1)
-        q_all = self._layers((own + shared.unsqueeze(1)).view(n, k * b, -1), networks)  # (n, K*B, K)
+        q_all = self._layers(own.add_(shared.unsqueeze(1)).view(n, k * b, -1), networks)  # (n, K*B, K)
         # Output k of pass k; the other K - 1 outputs of each pass are discarded (the last layer is tiny).
         return q_all.view(n, k, b, k).diagonal(dim1=1, dim2=3)
 

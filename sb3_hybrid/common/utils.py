@@ -44,3 +44,18 @@ def soft_update(parameters: Sequence[th.Tensor], target_parameters: Sequence[th.
         raise ValueError(f"{len(parameters)} source tensors but {len(target_parameters)} targets")
     if parameters:
         th._foreach_lerp_(list(target_parameters), list(parameters), tau)
+
+
+@th.no_grad()
+def clip_grad_norm_(gradients: Sequence[th.Tensor], max_norm: float) -> None:
+    """Scale ``gradients`` in place so that their joint 2-norm is at most ``max_norm``: the coefficient of
+    :func:`torch.nn.utils.clip_grad_norm_` (``max_norm / (norm + 1e-6)``, at most 1), in three tensor calls
+    instead of that function's per-call grouping by device and dtype, which costs as much as a small network's
+    norm. All gradients must be on one device, with one dtype.
+
+    :param gradients: the gradients (not the parameters), e.g. ``[p.grad for p in params if p.grad is not None]``
+    :param max_norm: the largest norm kept
+    """
+    if gradients:
+        norm = th.linalg.vector_norm(th.stack(th._foreach_norm(list(gradients))))
+        th._foreach_mul_(list(gradients), (max_norm / (norm + 1e-6)).clamp_(max=1.0))

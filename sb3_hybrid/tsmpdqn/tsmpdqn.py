@@ -39,7 +39,7 @@ from sb3_hybrid.common.spaces import (
     declared_parameter_sizes,
     hybrid_action_form,
 )
-from sb3_hybrid.common.utils import EpisodeLinearSchedule, soft_update
+from sb3_hybrid.common.utils import EpisodeLinearSchedule, clip_grad_norm_, soft_update
 from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
 
 SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
@@ -563,7 +563,7 @@ class TSMPDQN(OffPolicyAlgorithm):
 
             if self._n_updates % self.policy_delay == 0:
                 actor_losses.append(self._actor_backward(replay_data.observations, actor_parameters))
-                th.nn.utils.clip_grad_norm_(actor_parameters, self.max_grad_norm, foreach=True)
+                clip_grad_norm_([p.grad for p in actor_parameters if p.grad is not None], self.max_grad_norm)
                 self.actor.optimizer.step()
                 self._update_targets(target_tensors)
 
