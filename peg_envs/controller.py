@@ -157,14 +157,9 @@ class PrimitiveController:
                 state = robot.command_twist(cmd)
                 steps += 1
                 # The safety checks of safety_violation, on plain floats read once: this runs every control period.
-                fx, fy, fz = state.force.tolist()
-                tx, ty, tz = state.torque.tolist()
-                px, py, pz = state.position.tolist()
-                qw, qx, qy, qz = state.quaternion.tolist()
-                vx, vy, vz = state.linear_velocity.tolist()
-                wx, wy, wz = state.angular_velocity.tolist()
+                px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, time = state.floats()
                 # NaN and infinities survive the sum, and fail every comparison: both end up in the slow path.
-                finite = math.isfinite(state.time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
+                finite = math.isfinite(time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
                 if not (
                     fx * fx + fy * fy + fz * fz <= max_force2
                     and tx * tx + ty * ty + tz * tz <= max_torque2
@@ -192,7 +187,7 @@ class PrimitiveController:
                 if travel >= done_at:
                     reason = "travel"
                     break
-                if state.time - t0 >= timeout:
+                if time - t0 >= timeout:
                     reason = "timeout"
                     break
             state = robot.stop()

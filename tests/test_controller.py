@@ -1,6 +1,8 @@
 """PrimitiveController on the kinematic robot: every exit reason, with the travel and duration it reports."""
 
+import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -150,3 +152,28 @@ def test_hold_stops_on_a_safety_violation():
     result = PrimitiveController(robot, safety_force=1.0).hold(np.array([0.0, 0.0, -0.5, 0.0, 0.0, 0.0]), 100)
     assert result.exit_reason == "safety" and result.steps < 100
     assert robot.stops == 1
+
+
+def test_a_tool_state_made_from_floats_is_the_state_of_those_floats():
+    values = tuple(float(v) for v in range(1, 21))
+    state = ToolState.from_floats(values)
+    plain = ToolState(np.array(values[0:3]), np.array(values[3:7]), np.array(values[7:10]), np.array(values[10:13]),
+                      np.array(values[13:16]), np.array(values[16:19]), values[19])
+    assert state.floats() == plain.floats() == values
+    for name in ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque"):
+        np.testing.assert_array_equal(getattr(state, name), getattr(plain, name))
+        assert getattr(state, name).dtype == np.float64
+    assert state.time == 20.0 and state.extras == {}
+    np.testing.assert_array_equal(state.wrench, np.arange(14.0, 20.0))
+    with pytest.raises(AttributeError):
+        state.position = np.zeros(3)  # frozen, as the dataclass
+    with pytest.raises(AttributeError, match="no attribute 'velocity'"):
+        _ = state.velocity
+    # a copy with a field replaced reads the new value through floats() too
+    moved = dataclasses.replace(state, position=np.array([7.0, 8.0, 9.0]))
+    assert moved.floats()[:4] == (7.0, 8.0, 9.0, 4.0)
+    restored = pickle.loads(pickle.dumps(state))
+    assert restored.floats() == values
+    np.testing.assert_array_equal(restored.torque, [17.0, 18.0, 19.0])
+    with pytest.raises(ValueError, match="20 floats, got 19"):
+        ToolState.from_floats(values[:-1])

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
-from sb3_hybrid.common.policies import MultiPassQEnsemble
+from sb3_hybrid.common.policies import MultiPassQEnsemble, ParameterActor
 from sb3_hybrid.common.spaces import hybrid_action_layout
 
 SPACE = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (9,), dtype=np.float32)))
@@ -243,3 +243,68 @@ def test_compiled_passes_train_like_the_plain_ones():
     assert any(not th.equal(a, b) for a, b in zip(initial, plain, strict=True))  # training moved the weights
     for a, b in zip(plain, compiled, strict=True):
         th.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+def _actor(net_arch: list[int], activation: type[th.nn.Module], squash_output: bool) -> ParameterActor:
+    th.manual_seed(6)
+    box = spaces.Box(-1.0, 1.0, (5,), dtype=np.float32)
+    return ParameterActor(box, SPACE, net_arch, FlattenExtractor(box), 5, LAYOUT, activation, squash_output=squash_output)
+
+
+@pytest.mark.parametrize("net_arch", [[16, 8], []])
+@pytest.mark.parametrize("activation", [th.nn.ReLU, th.nn.Tanh])
+@pytest.mark.parametrize("squash_output", [True, False])
+def test_hand_written_actor_backward_equals_autograd(net_arch, activation, squash_output):
+    actor = _actor(net_arch, activation, squash_output)
+    assert actor.manual_gradients
+    obs, output_grad = th.randn(11, 5), th.randn(11, 9)
+    output = actor(obs)
+    expected = th.autograd.grad(output, list(actor.parameters()), output_grad)
+    got, saved = actor.forward_saving(obs)
+    # the same addmm and mm calls as autograd's: the same numbers, not merely close ones
+    assert th.equal(got, output.detach())
+    with th.no_grad():
+        assert th.equal(actor(obs), got)  # the no-grad forward takes the same path
+    actor.backward_saved(saved, output_grad)
+    for param, want in zip(actor.parameters(), expected, strict=True):
+        assert th.equal(param.grad, want)
+    actor.backward_saved(saved, output_grad)  # a second call accumulates, as backward() does
+    for param, want in zip(actor.parameters(), expected, strict=True):
+        th.testing.assert_close(param.grad, 2 * want)
+
+
+def test_hand_written_actor_backward_leaves_a_frozen_weight_without_gradient():
+    actor = _actor([16], th.nn.ReLU, True)
+    first = actor.mu[0]
+    first.weight.requires_grad_(False)
+    _, saved = actor.forward_saving(th.randn(4, 5))
+    actor.backward_saved(saved, th.ones(4, 9))
+    assert first.weight.grad is None
+    assert first.bias.grad is not None and actor.mu[2].weight.grad is not None
+
+
+def test_actor_with_an_activation_without_hand_written_backward_trains_through_autograd():
+    model = TSMPDQN("MlpPolicy", HybridBanditEnv(), learning_starts=32, batch_size=16, seed=0,
+                    policy_kwargs={"activation_fn": th.nn.ELU, "net_arch": [8]})
+    assert not model.actor.manual_gradients
+    before = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(64)
+    assert all(not th.equal(a, b) for a, b in zip(before, model.actor.parameters(), strict=True))
+
+
+def test_training_with_the_hand_written_actor_backward_equals_autograd():
+    """The same run, once with the written-out actor backward and once through autograd: the same weights."""
+
+    def trained(manual: bool) -> list[th.Tensor]:
+        model = TSMPDQN("MlpPolicy", HybridReachEnv(), learning_starts=32, batch_size=16, seed=0,
+                        policy_kwargs={"net_arch": [16]})
+        model.actor.manual_gradients = manual
+        model.learn(96)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    initial = [p.detach().clone() for p in TSMPDQN("MlpPolicy", HybridReachEnv(), seed=0,
+                                                   policy_kwargs={"net_arch": [16]}).policy.parameters()]
+    manual, autograd = trained(True), trained(False)
+    assert any(not th.equal(a, b) for a, b in zip(initial, manual, strict=True))
+    for a, b in zip(manual, autograd, strict=True):
+        assert th.equal(a, b)

@@ -67,10 +67,65 @@ class ToolState:
         )
         return state
 
+    @classmethod
+    def from_floats(cls, values: tuple[float, ...]) -> ToolState:
+        """The state of the 20 floats in the order of :meth:`floats`, with no extras. Its arrays are made when
+        first read: a simulated robot makes one state per control period, and the controller reads its floats only.
+        """
+        if len(values) != N_FLOATS:
+            raise ValueError(f"a ToolState has {N_FLOATS} floats, got {len(values)}")
+        state = object.__new__(_FloatToolState)
+        state.__dict__.update(_floats=values, time=values[-1], extras={})
+        return state
+
+    def floats(self) -> tuple[float, ...]:
+        """The state as 20 plain floats: position (3), quaternion (4), linear velocity (3), angular velocity (3),
+        force (3), torque (3), time. What a check run every control period reads, in one call."""
+        return (
+            *self.position.tolist(),
+            *self.quaternion.tolist(),
+            *self.linear_velocity.tolist(),
+            *self.angular_velocity.tolist(),
+            *self.force.tolist(),
+            *self.torque.tolist(),
+            float(self.time),
+        )
+
     @property
     def wrench(self) -> np.ndarray:
         """Force and torque stacked, shape (6,)."""
         return np.concatenate([self.force, self.torque])
+
+
+#: how many floats :meth:`ToolState.floats` holds: the six arrays' 19, then the time
+N_FLOATS = 20
+#: where each array field of a :class:`ToolState` lies in :meth:`ToolState.floats`
+FLOAT_LAYOUT = {
+    "position": slice(0, 3),
+    "quaternion": slice(3, 7),
+    "linear_velocity": slice(7, 10),
+    "angular_velocity": slice(10, 13),
+    "force": slice(13, 16),
+    "torque": slice(16, 19),
+}
+
+
+class _FloatToolState(ToolState):
+    """A :class:`ToolState` held as its floats (:meth:`ToolState.from_floats`); each array is made at its first reading."""
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # Called only for a name not in the instance dict: an array not read yet (or a missing attribute).
+        where = FLOAT_LAYOUT.get(name)
+        values = self.__dict__.get("_floats")
+        if where is None or values is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        array = np.array(values[where])
+        self.__dict__[name] = array
+        return array
+
+    def floats(self) -> tuple[float, ...]:
+        values = self.__dict__.get("_floats")
+        return super().floats() if values is None else values
 
 
 class Robot(abc.ABC):

@@ -269,15 +269,16 @@ class MujocoRobot(Robot):
 
     def _state(self) -> ToolState:
         d = self.data
-        buf = d.sensordata.copy()
+        # position, quaternion, linear and angular velocity (13), then the force and torque sensors (6)
+        readings = d.sensordata.tolist()
         # MuJoCo's force/torque sensors give the wrench the driver exerts on the peg (site frame, torque about
         # the tip): after tare and at quasi-static motion, the external wrench on the peg is its negative
         if self._raw_wrench:
             f0, f1, f2, t0, t1, t2 = self._tare_floats
-            s0, s1, s2, s3, s4, s5 = buf[13:19].tolist()
+            s0, s1, s2, s3, s4, s5 = readings[13:19]
             fx, fy, fz, tx, ty, tz = f0 - s0, f1 - s1, f2 - s2, t0 - s3, t1 - s4, t2 - s5
         else:
-            local = self._tare - buf[13:19]
+            local = self._tare - np.array(readings[13:19])
             if self.force_noise or self.torque_noise:
                 local += self._rng.normal(0.0, 1.0, 6) * self._noise_std
             if self.filter_cutoff is not None:
@@ -286,17 +287,18 @@ class MujocoRobot(Robot):
             fx, fy, fz, tx, ty, tz = local.tolist()
         # rotate to the base frame in plain floats: numpy's matmul costs more than the arithmetic at 3 x 3
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._tip_xmat_flat.tolist()
-        world = np.array(
+        return ToolState.from_floats(
             (
+                *readings[:13],
                 r00 * fx + r01 * fy + r02 * fz,
                 r10 * fx + r11 * fy + r12 * fz,
                 r20 * fx + r21 * fy + r22 * fz,
                 r00 * tx + r01 * ty + r02 * tz,
                 r10 * tx + r11 * ty + r12 * tz,
                 r20 * tx + r21 * ty + r22 * tz,
+                d.time,
             )
         )
-        return ToolState.from_arrays(buf[0:3], buf[3:7], buf[7:10], buf[10:13], world[0:3], world[3:6], d.time)
 
     def _check_fault(self, t0: float) -> None:
         """Raise :class:`RobotFault` if the last steps left the simulation unstable; later commands raise too."""

@@ -456,7 +456,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         # grad already carries the batch mean of q_sum: no mean over the batch here, or the step shrinks with it.
         return -grad, -q_value
 
-    def _actor_backward(self, observations: Any, actor_parameters: list[th.Tensor]) -> th.Tensor:
+    def _actor_backward(self, observations: Any, actor_parameters: Sequence[th.Tensor]) -> th.Tensor:
         """Replace the actor's gradients by those of the actor loss; return the loss's value.
 
         :param observations: the batch's observations
