@@ -148,6 +148,25 @@ def test_gradient_clipping_is_per_q_network():
         th.testing.assert_close(p.grad[1], before)
 
 
+@pytest.mark.parametrize("n_networks", [1, 2])
+def test_each_q_network_is_clipped_as_torch_clips_it_alone(n_networks):
+    th.manual_seed(3)
+    net = MultiPassQEnsemble(features_dim=5, layout=LAYOUT, net_arch=[8], n_networks=n_networks)
+    for p in net.parameters():
+        p.grad = th.randn_like(p) * 5.0
+    expected = []
+    for index in range(n_networks):
+        alone = [th.nn.Parameter(p[index].detach().clone()) for p in net.parameters()]
+        for copy, p in zip(alone, net.parameters(), strict=True):
+            copy.grad = p.grad[index].clone()
+        th.nn.utils.clip_grad_norm_(alone, 1.0)
+        expected.append([copy.grad for copy in alone])
+    net.clip_grad_norm_(1.0)
+    for index in range(n_networks):
+        for p, want in zip(net.parameters(), expected[index], strict=True):
+            th.testing.assert_close(p.grad[index], want)
+
+
 def test_predict_single_and_batch_structure():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv(), seed=0)
     env = HybridBanditEnv()

@@ -32,6 +32,7 @@ from sb3_hybrid.common.spaces import (
     HybridActionSpaceError,
     hybrid_action_form,
 )
+from sb3_hybrid.common.utils import clip_grad_norm_
 
 #: how the actor keeps parameters inside their bounds
 PARAMETER_BOUNDINGS = ("tanh", "inverting_gradients")
@@ -441,6 +442,9 @@ class MultiPassQEnsemble(nn.Module):
         if not grads:
             return
         n = self.n_networks
+        if n == 1:  # one network: the plain joint clip, in three tensor calls
+            clip_grad_norm_(grads, max_norm)
+            return
         norms = th.stack([th.linalg.vector_norm(g.reshape(n, -1), dim=1) for g in grads])  # (tensors, n)
         coefficients = (max_norm / (th.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
         th._foreach_mul_(grads, [coefficients.view(n, *([1] * (g.dim() - 1))) for g in grads])
