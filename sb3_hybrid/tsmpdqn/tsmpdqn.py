@@ -124,8 +124,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         transfer strategy, :func:`sb3_hybrid.fine_tune` with ``n - fine_tune_actor_steps`` critic steps (its
         first ``fine_tune_actor_steps`` env steps train a fresh actor against frozen Q-networks); it is reset
         to 0 when that run starts. Meant for RL Zoo, which loads ``-i model.zip`` with the hyperparameters
-    :param compile_updates: run the gradient step's no-grad tensor work (the Q target, the Q regression's and the
-        actor's hand-written backward passes) through :func:`torch.compile`; the first ``train`` call compiles it
+    :param compile_updates: run the gradient step's no-grad tensor work on the Q-networks (the Q target, the
+        hand-written passes of the Q regression and of the actor loss's dQ/dx) through :func:`torch.compile`
+        (the actor's own passes stay eager); the first ``train`` call compiles it
         (about 15 s on 2 CPU cores, and a C++ compiler is needed on CPU), which pays only in long runs; see the
         README's benchmark section for what it gains
     :param overlap_env_steps: run each env step concurrently with the gradient steps that follow it (in the env's
