@@ -6,7 +6,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
-from sb3_hybrid.common.policies import MultiPassQEnsemble, ParameterActor
+from sb3_hybrid.common.policies import MultiPassQEnsemble, ParameterActor, _is_plain_mlp
 from sb3_hybrid.common.spaces import hybrid_action_layout
 
 SPACE = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (9,), dtype=np.float32)))
@@ -327,3 +327,11 @@ def test_training_with_the_hand_written_actor_backward_equals_autograd():
     assert any(not th.equal(a, b) for a, b in zip(initial, manual, strict=True))
     for a, b in zip(manual, autograd, strict=True):
         assert th.equal(a, b)
+
+
+def test_only_a_plain_mlp_starting_with_a_layer_runs_the_written_out_actor_passes():
+    assert _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 4), th.nn.ReLU(), th.nn.Linear(4, 2), th.nn.Tanh()))
+    assert not _is_plain_mlp(th.nn.Sequential(th.nn.ReLU(), th.nn.Linear(3, 2)))  # would activate the input in place
+    assert not _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 2, bias=False)))
+    assert not _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 4), th.nn.ELU(), th.nn.Linear(4, 2)))
+    assert not _is_plain_mlp(th.nn.Sequential())

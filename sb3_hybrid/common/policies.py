@@ -145,8 +145,9 @@ class ParameterActor(BasePolicy):
 
 
 def _is_plain_mlp(network: nn.Sequential) -> bool:
-    """Whether ``network`` is biased Linear layers and activations whose backward is written out here."""
-    return all(
+    """Whether ``network`` is biased Linear layers and activations whose backward is written out here, starting with
+    a Linear layer (the activations run in place, on what a layer made, never on the input)."""
+    return len(network) > 0 and isinstance(network[0], nn.Linear) and all(
         (isinstance(module, nn.Linear) and module.bias is not None) or type(module) in _ACTIVATION_BACKWARD
         for module in network
     )
