@@ -6,7 +6,11 @@ same model with the primitive's twist: both loops integrate the same contacts, i
 primitive by primitive so that the machine's noise falls on both alike. Prints primitives/s, physics
 steps/s of both loops and the ratio env time / bare physics time (target <= 1.3).
 
-    python benchmarks/env_throughput.py [--primitives 400] [--seed 0]
+``--split`` also times the env's own ``mj_step`` calls, which splits the env's excess over the bare loop into
+physics that costs more in short calls between Python work, and the Python itself (the timer adds about
+0.2 us per call to the env's time).
+
+    python benchmarks/env_throughput.py [--primitives 400] [--seed 0] [--split]
 """
 
 from __future__ import annotations
@@ -18,15 +22,34 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-import peg_envs  # noqa: F401  (registers the ids)
+import peg_envs.robots.mujoco_robot  # also registers the ids
 from peg_envs.primitives import make_primitive, validate_action
+
+
+class _TimedMujoco:
+    """The ``mujoco`` module as the simulated robot sees it, with the time of its ``mj_step`` calls summed."""
+
+    def __init__(self) -> None:
+        self.step_seconds = 0.0
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(mujoco, name)
+
+    def mj_step(self, *args: object) -> None:
+        start = time.perf_counter()
+        mujoco.mj_step(*args)
+        self.step_seconds += time.perf_counter() - start
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--primitives", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--split", action="store_true", help="also time the env's own mj_step calls")
     args = parser.parse_args()
+    timed = _TimedMujoco()
+    if args.split:
+        peg_envs.robots.mujoco_robot.mujoco = timed  # type: ignore[assignment]
 
     env = gym.make("PegSquare-v0")
     robot = env.unwrapped.robot  # type: ignore[attr-defined]
@@ -61,6 +84,10 @@ def main() -> None:
     print(f"env:  {args.primitives} primitives, {steps} physics steps in {env_time:.3f} s: "
           f"{args.primitives / env_time:.1f} primitives/s, {steps / env_time:.0f} steps/s")
     print(f"bare: {steps} mj_step in {bare_time:.3f} s: {steps / bare_time:.0f} steps/s")
+    if args.split:
+        in_env = timed.step_seconds
+        print(f"the env's own mj_step calls: {in_env:.3f} s ({in_env / bare_time:.2f}x the bare loop's); "
+              f"the rest of the env's time: {env_time - in_env:.3f} s")
     ratio = env_time / bare_time
     print(f"ratio env time / bare physics time: {ratio:.2f} (target <= 1.30: {'met' if ratio <= 1.3 else 'MISSED'})")
 
