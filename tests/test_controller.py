@@ -177,3 +177,14 @@ def test_a_tool_state_made_from_floats_is_the_state_of_those_floats():
     np.testing.assert_array_equal(restored.torque, [17.0, 18.0, 19.0])
     with pytest.raises(ValueError, match="20 floats, got 19"):
         ToolState.from_floats(values[:-1])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.extra_field = 1
+
+
+def test_a_float_state_edited_in_place_reads_as_edited():
+    """A wrapper that edits the arrays of the state it hands on (taring the force, say) is what the checks see."""
+    state = ToolState.from_floats(tuple(float(v) for v in range(1, 21)))
+    state.force[2] = math.nan
+    assert math.isnan(state.floats()[15])
+    object.__setattr__(state, "time", 99.0)
+    assert state.floats()[-1] == 99.0

@@ -317,16 +317,37 @@ def test_training_with_the_hand_written_actor_backward_equals_autograd():
     def trained(manual: bool) -> list[th.Tensor]:
         model = TSMPDQN("MlpPolicy", HybridReachEnv(), learning_starts=32, batch_size=16, seed=0,
                         policy_kwargs={"net_arch": [16]})
-        model.actor.manual_gradients = manual
+        for actor in (model.actor, model.actor_target):  # the target's no-grad forward too
+            actor.allow_manual_gradients = manual
+            assert actor.manual_gradients == manual
         model.learn(96)
         return [p.detach().clone() for p in model.policy.parameters()]
 
-    initial = [p.detach().clone() for p in TSMPDQN("MlpPolicy", HybridReachEnv(), seed=0,
-                                                   policy_kwargs={"net_arch": [16]}).policy.parameters()]
+    untrained = TSMPDQN("MlpPolicy", HybridReachEnv(), seed=0, policy_kwargs={"net_arch": [16]})
+    initial_actor = [p.detach().clone() for p in untrained.actor.parameters()]
     manual, autograd = trained(True), trained(False)
-    assert any(not th.equal(a, b) for a, b in zip(initial, manual, strict=True))
+    # the actor's tensors come first in policy.parameters(): they moved
+    assert all(not th.equal(a, b) for a, b in zip(initial_actor, manual, strict=False))
     for a, b in zip(manual, autograd, strict=True):
         assert th.equal(a, b)
+
+
+def test_an_actor_changed_after_construction_goes_through_autograd():
+    model = TSMPDQN("MlpPolicy", HybridReachEnv(), learning_starts=32, batch_size=16, seed=0,
+                    policy_kwargs={"net_arch": [16]})
+    assert model.actor.manual_gradients
+    model.learn(40)  # a filled buffer
+    th.nn.utils.parametrizations.weight_norm(model.actor.mu[0])  # the layer's weight is now computed from two tensors
+    assert not model.actor.manual_gradients
+    observations = model.replay_buffer.sample(8).observations
+    model._actor_backward(observations, list(model.actor.parameters()))
+    weight = model.actor.mu[0].parametrizations.weight
+    assert weight.original0.grad is not None and weight.original1.grad is not None  # what it trains gets gradients
+    hooked = _actor([16], th.nn.ReLU, True)
+    hooked.mu[2].register_forward_hook(lambda module, inputs, output: output * 2)
+    assert not hooked.manual_gradients
+    with th.no_grad():  # the no-grad forward runs the modules, hook included
+        th.testing.assert_close(hooked(th.ones(2, 5)), hooked.mu(th.ones(2, 5)))
 
 
 def test_only_a_plain_mlp_starting_with_a_layer_runs_the_written_out_actor_passes():

@@ -9,6 +9,7 @@ simulation); orientations are unit quaternions in MuJoCo's ``(w, x, y, z)`` orde
 from __future__ import annotations
 
 import abc
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,8 +125,19 @@ class _FloatToolState(ToolState):
         return array
 
     def floats(self) -> tuple[float, ...]:
-        values = self.__dict__.get("_floats")
-        return super().floats() if values is None else values
+        held = self.__dict__
+        values = held.get("_floats")
+        # Once an array has been read it may have been edited in place (a wrapper taring the force, say): then the
+        # arrays, not the floats the state was made from, are the state.
+        if values is None or held["time"] is not values[-1] or any(name in held for name in FLOAT_LAYOUT):
+            return super().floats()
+        return values
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot delete field {name!r}")
 
 
 class Robot(abc.ABC):

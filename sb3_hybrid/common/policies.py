@@ -79,10 +79,24 @@ class ParameterActor(BasePolicy):
         self.mu = nn.Sequential(
             *create_mlp(features_dim, layout.n_parameters, net_arch, activation_fn, squash_output=squash_output)
         )
-        #: whether :meth:`forward_saving` and :meth:`backward_saved` can run (``mu`` is biased Linear layers and
-        #: activations with a known backward, and the features extractor has no weights to train); else the
-        #: actor loss goes through autograd
-        self.manual_gradients = _is_plain_mlp(self.mu) and not any(p.requires_grad for p in features_extractor.parameters())
+        #: ``False`` makes the actor loss and the no-grad forward go through autograd and the modules always
+        self.allow_manual_gradients = True
+        # Listed once: walking the modules for them costs more than the check they serve, made at every use.
+        self._extractor_parameters = list(features_extractor.parameters())
+
+    @property
+    def manual_gradients(self) -> bool:
+        """Whether :meth:`forward_saving` and :meth:`backward_saved` stand for this actor's forward and backward now:
+        ``mu`` is plain ``nn.Linear`` layers and activations with a known backward, without hooks, ``forward`` is
+        this class's, and the features extractor has no weights to train. Checked at each use (a few us), so a
+        network changed after construction (a parametrization, a hook, a new ``mu``) goes through autograd."""
+        return (
+            self.allow_manual_gradients
+            and type(self).forward is ParameterActor.forward
+            and not (self._forward_hooks or self._forward_pre_hooks or self._backward_hooks)
+            and _is_plain_mlp(self._modules.get("mu"))
+            and not any(p.requires_grad for p in self._extractor_parameters)
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -144,12 +158,19 @@ class ParameterActor(BasePolicy):
         return self(observation).clamp(-1.0, 1.0)
 
 
-def _is_plain_mlp(network: nn.Sequential) -> bool:
-    """Whether ``network`` is biased Linear layers and activations whose backward is written out here, starting with
-    a Linear layer (the activations run in place, on what a layer made, never on the input)."""
-    return len(network) > 0 and isinstance(network[0], nn.Linear) and all(
-        (isinstance(module, nn.Linear) and module.bias is not None) or type(module) in _ACTIVATION_BACKWARD
-        for module in network
+def _is_plain_mlp(network: nn.Module | None) -> bool:
+    """Whether ``network`` is an ``nn.Sequential`` of biased ``nn.Linear`` layers (not subclasses: a parametrized
+    layer is one) and activations whose backward is written out here, none with hooks, starting with a layer (the
+    activations run in place, on what a layer made, never on the input)."""
+    if not isinstance(network, nn.Sequential) or type(network) is not nn.Sequential:
+        return False
+    if network._forward_hooks or network._forward_pre_hooks:
+        return False
+    modules = list(network._modules.values())
+    return bool(modules) and type(modules[0]) is nn.Linear and all(
+        ((type(module) is nn.Linear and module._parameters.get("bias") is not None) or type(module) in _ACTIVATION_BACKWARD)
+        and not (module._forward_hooks or module._forward_pre_hooks or module._backward_hooks)
+        for module in modules
     )
 
 
