@@ -148,6 +148,10 @@ class Cell:
     def spec(self) -> Method:
         return METHODS[self.method]
 
+    def finished(self, done_keys: set[tuple[str, ...]]) -> bool:
+        """Whether every row this cell writes is among ``done_keys`` (those of :func:`finished_keys`)."""
+        return all(k in done_keys for k in self.row_keys())
+
     def row_keys(self) -> list[tuple[str, ...]]:
         """The CSV keys (ROW_KEY) this cell writes: all three shapes for a training cell, one for a fine-tune."""
         train_env = self.spec.env_id("square")
@@ -612,8 +616,8 @@ def run_cell(cell: Cell, settings: Settings) -> tuple[str, str]:
     # A process plans its queue once; another may have finished this cell since (and released the lock): two
     # processes that finished their cells together each started the other's cell again.
     with results_lock(settings):
-        done_keys = {_table_key(r) for r in read_csv(settings.table_csv)}
-    if all(k in done_keys for k in cell.row_keys()):
+        done_keys = finished_keys(settings)
+    if cell.finished(done_keys):
         lock.close()
         return "skipped", "finished in another process"
     start = time.perf_counter()
@@ -697,9 +701,14 @@ def select_cells(only: Sequence[str]) -> list[Cell]:
     return chosen
 
 
+def finished_keys(settings: Settings) -> set[tuple[str, ...]]:
+    """The keys of the rows the table's CSV holds."""
+    return {_table_key(r) for r in read_csv(settings.table_csv)}
+
+
 def cell_status(cell: Cell, settings: Settings, done_keys: set[tuple[str, ...]], planned: set[str],
                 fine_tune_why: str) -> str:
-    if all(k in done_keys for k in cell.row_keys()):
+    if cell.finished(done_keys):
         return "done"
     running = settings.logs_dir / f"{cell.name}.running"
     if running.exists():
@@ -748,7 +757,7 @@ def schedule_hours(durations: Sequence[float], jobs: int) -> float:
 
 def print_plan(cells: Sequence[Cell], settings: Settings, jobs: int) -> dict[str, str]:
     _, why = load_fine_tune()
-    done_keys = {_table_key(r) for r in read_csv(settings.table_csv)}
+    done_keys = finished_keys(settings)
     planned = {c.name for c in cells}
     statuses = {c.name: cell_status(c, settings, done_keys, planned, why) for c in cells}
     cont = METHODS["continuous"]

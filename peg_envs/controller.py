@@ -228,8 +228,8 @@ class PrimitiveController:
 
     def safety_violation(self, state: ToolState) -> str:
         """Why ``state`` breaks the safety limits (wrench, workspace), or ``""`` if it does not."""
-        fx, fy, fz = state.force.tolist()
-        tx, ty, tz = state.torque.tolist()
+        values = state.floats()  # one call: this runs every period of a hold
+        fx, fy, fz, tx, ty, tz = values[13:19]
         f2, t2 = fx * fx + fy * fy + fz * fz, tx * tx + ty * ty + tz * tz
         # "not <=" rather than ">": a NaN compares false both ways and must not read as a wrench within limits
         if not (f2 <= self.safety_force**2 and t2 <= self.safety_torque**2):
@@ -237,8 +237,7 @@ class PrimitiveController:
                 return f"{NON_FINITE}: wrench {state.wrench.tolist()}"
             return f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
         # one isfinite on a sum covers the rest of the state: NaN and infinities survive addition
-        if not math.isfinite(state.time + sum(state.position.tolist()) + sum(state.quaternion.tolist())
-                             + sum(state.linear_velocity.tolist()) + sum(state.angular_velocity.tolist())):
+        if not math.isfinite(values[19] + sum(values[:13])):
             return f"{NON_FINITE}: {non_finite_fields(state)}"
         if self.workspace is not None:
             return self.workspace.violation(state) or ""
