@@ -28,6 +28,7 @@ from sb3_hybrid.common.buffers import (
     hybrid_buffer_class,
     split_buffer_actions,
 )
+from sb3_hybrid.common.optim import step_optimizer, zero_grad
 from sb3_hybrid.common.overlap import EnvStepRunner, check_overlap_settings, collect_rollouts_overlapped
 from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor, upgrade_critic_optimizer_state
 from sb3_hybrid.common.spaces import (
@@ -463,7 +464,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         :param observations: the batch's observations
         :param actor_parameters: the actor's trainable tensors (the features extractor's too, when it has weights)
         """
-        self.actor.optimizer.zero_grad()
+        zero_grad(self.actor.optimizer)
         if self.actor.manual_gradients:
             # A plain MLP: its backward written out (the same matmuls autograd runs, without its graph).
             parameters, saved = self.actor.forward_saving(observations)
@@ -554,18 +555,18 @@ class TSMPDQN(OffPolicyAlgorithm):
                 target_q = q_target(
                     replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
                 )
-                self.critic.optimizer.zero_grad()
+                zero_grad(self.critic.optimizer)
                 # The sum over networks of each network's MSE against the shared target, backpropagated.
                 critic_loss, mean_q = self.critic.regression_backward(replay_data.observations, parameters, discrete, target_q)
                 critic_losses.append(critic_loss)
                 mean_qs.append(mean_q)
                 self.critic.clip_grad_norm_(self.max_grad_norm)
-                self.critic.optimizer.step()
+                step_optimizer(self.critic.optimizer)
 
             if self._n_updates % self.policy_delay == 0:
                 actor_losses.append(self._actor_backward(replay_data.observations, actor_parameters))
                 clip_grad_norm_([p.grad for p in actor_parameters if p.grad is not None], self.max_grad_norm)
-                self.actor.optimizer.step()
+                step_optimizer(self.actor.optimizer)
                 self._update_targets(target_tensors)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
