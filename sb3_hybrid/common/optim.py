@@ -42,6 +42,18 @@ def _fused_adam_arguments(optimizer: th.optim.Optimizer) -> list[tuple[dict, lis
     return groups
 
 
+_ONES: dict[tuple[th.device, th.dtype], th.Tensor] = {}
+
+
+def _one(like: th.Tensor) -> th.Tensor:
+    """A 0-dim 1 on ``like``'s device and of its dtype, made once."""
+    key = (like.device, like.dtype)
+    one = _ONES.get(key)
+    if one is None:
+        one = _ONES[key] = th.ones((), device=like.device, dtype=like.dtype)
+    return one
+
+
 @th.no_grad()
 def step_optimizer(optimizer: th.optim.Optimizer) -> None:
     """``optimizer.step()``: for a fused torch Adam or AdamW (neither amsgrad, nor differentiable, nor hooked), whose
@@ -60,7 +72,9 @@ def step_optimizer(optimizer: th.optim.Optimizer) -> None:
         states = [state[p] for p in params]
         steps = [s["step"] for s in states]
         beta1, beta2 = group["betas"]
-        th._foreach_add_(steps, 1)
+        # += 1 with a one-element tensor: the same float additions as torch's ``_foreach_add_(steps, 1)``, without
+        # wrapping the scalar into a tensor once per step counter
+        th._foreach_add_(steps, [_one(steps[0])] * len(steps))
         # torch < 2.6 keeps AdamW a class of its own, without this key
         decoupled = group.get("decoupled_weight_decay", type(optimizer) is th.optim.AdamW)
         kernel = th._fused_adamw_ if decoupled else th._fused_adam_
