@@ -15,7 +15,15 @@ SubprocVecEnv), and prints one JSON line per run and a last one with each run's 
 line also splits a primitive's time: ``env_ms`` (the env's own ``step``, timed where it runs) and ``train_ms``
 (``model.train``, timed in the learner); overlapped, the two overlap and each includes its waits for the GIL.
 
+``--cpu-clock`` takes ``env_ms`` and ``train_ms`` in the thread's CPU time instead of wall time (plain runs).
+``--against TREE`` compares two source trees on one core without either's numbers drifting apart with the
+machine's speed: it runs this script twice, as two processes (this tree's code, and ``TREE``'s through
+``PYTHONPATH``), and lets only one of them run at a time, switching every ``--slice`` seconds (SIGSTOP /
+SIGCONT), so that both meet the same machine over the same minutes; it prints both lines and the ratio of their
+CPU times in ``learn`` (``cpu_s``; a stopped process uses none, so its wall time is not the measure here).
+
     python benchmarks/train_speed.py [--primitives 30000] [--seed 0] [--n-envs 1] [--threads 1] [--overlap thread process]
+    python benchmarks/train_speed.py --against <other checkout> [--slice 5] [--primitives 30000] [--seed 0]
 """
 
 from __future__ import annotations
@@ -23,6 +31,10 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import os
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -40,6 +52,9 @@ import sb3_hybrid
 from sb3_hybrid import TSMPDQN
 
 ENV_ID = "PegSquare-v0"
+#: the clock of the env and train splits: wall time, or this thread's CPU time (``--cpu-clock``, which ``--against``
+#: gives its runs: a stopped process's wall clock goes on)
+clock = time.perf_counter
 EVAL_SEEDS = range(10_000, 10_100)
 
 
@@ -71,9 +86,9 @@ class StepTimer(gym.Wrapper):
     """Times the env's own ``step`` where it runs (in a SubprocVecEnv's worker too) and hands the time on in info."""
 
     def step(self, action: Any) -> Any:
-        start = time.perf_counter()
+        start = clock()
         obs, reward, terminated, truncated, info = self.env.step(action)
-        info["env_step_s"] = time.perf_counter() - start
+        info["env_step_s"] = clock() - start
         return obs, reward, terminated, truncated, info
 
 
@@ -105,15 +120,15 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
     train = model.train
 
     def timed_train(gradient_steps: int, batch_size: int = 128) -> None:
-        start = time.perf_counter()
+        start = clock()
         train(gradient_steps, batch_size)
-        train_time[0] += time.perf_counter() - start
+        train_time[0] += clock() - start
 
     model.train = timed_train  # type: ignore[method-assign]
     env_time = EnvTime()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(args.primitives, callback=env_time)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     env.close()
     rate = success_rate(model, env_kwargs)
     return {
@@ -126,6 +141,8 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
         "gradient_steps": args.gradient_steps,
         "threads": args.threads,
         "wall_s": round(wall, 1),
+        # this process's CPU time in learn (its threads too, not SubprocVecEnv workers): what --against compares
+        "cpu_s": round(cpu, 1),
         "primitives_per_s": round(args.primitives / wall, 1),
         "env_ms": round(1e3 * env_time.total / model.num_timesteps, 3),
         "train_ms": round(1e3 * train_time[0] / model.num_timesteps, 3),
@@ -133,6 +150,51 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
         "success_rate_100": rate,
         "numpy": np.__version__,
     }
+
+
+def run_against(args: argparse.Namespace) -> None:
+    """Run this script for this tree and for ``args.against`` as two processes, one at a time in turns of
+    ``args.slice`` seconds, and print both results and the ratio of their CPU times in ``learn``."""
+    here = Path(sb3_hybrid.__file__).parent.parent
+    trees = {"this": here, "against": Path(args.against).resolve()}
+    command = [sys.executable, str(Path(__file__).resolve()), "--primitives", str(args.primitives), "--seed", str(args.seed),
+               "--threads", str(args.threads), "--cpu-clock"]
+    processes = {}
+    for name, tree in trees.items():
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+        processes[name] = subprocess.Popen(command, cwd=tree, env=env, stdout=subprocess.PIPE, text=True)
+        if name != "this":
+            processes[name].send_signal(signal.SIGSTOP)
+    order, turn = list(processes), 0
+    try:
+        while any(p.poll() is None for p in processes.values()):
+            running = processes[order[turn % 2]]
+            waiting = processes[order[(turn + 1) % 2]]
+            if running.poll() is None:
+                running.send_signal(signal.SIGCONT)
+                try:
+                    running.wait(timeout=args.slice)
+                except subprocess.TimeoutExpired:
+                    running.send_signal(signal.SIGSTOP)
+            if waiting.poll() is None:
+                turn += 1
+    finally:
+        for p in processes.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.kill()
+    results = {}
+    for name, p in processes.items():
+        out = p.stdout.read() if p.stdout else ""
+        if p.returncode != 0:
+            raise SystemExit(f"the run of {trees[name]} failed (exit {p.returncode})")
+        results[name] = json.loads(out.strip().splitlines()[-1])
+        print(json.dumps(results[name]), flush=True)
+    print(json.dumps({
+        "cpu_s_ratio_against_over_this": round(results["against"]["cpu_s"] / results["this"]["cpu_s"], 3),
+        "slice_s": args.slice,
+        "success_rate_100": {name: r["success_rate_100"] for name, r in results.items()},
+    }))
 
 
 def main() -> None:
@@ -149,8 +211,21 @@ def main() -> None:
         default=[],
         help="also run overlap_env_steps=True this way (after a plain run) and print the speed-ups",
     )
+    parser.add_argument("--against", help="another source tree: run both, one at a time in turns, and compare CPU times")
+    parser.add_argument("--slice", type=float, default=5.0, help="with --against: seconds per turn")
+    parser.add_argument("--cpu-clock", action="store_true", help="env_ms and train_ms in CPU time (plain runs only)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    if args.cpu_clock:
+        if args.overlap or args.n_envs != 1:
+            parser.error("--cpu-clock times plain one-env runs only (a thread's CPU time leaves out its waits)")
+        global clock
+        clock = time.thread_time
+    if args.against:
+        if args.overlap or args.n_envs != 1 or args.gradient_steps != -1:
+            parser.error("--against compares plain one-env runs only")
+        run_against(args)
+        return
 
     if "overlap_env_steps" not in inspect.signature(TSMPDQN.__init__).parameters and args.overlap:
         parser.error("the TSMPDQN imported has no overlap_env_steps")

@@ -1,6 +1,9 @@
 import pytest
 import torch as th
 
+import sb3_hybrid.tsmpdqn.tsmpdqn as tsmpdqn_module
+from sb3_hybrid import TSMPDQN
+from sb3_hybrid.common.envs import HybridReachEnv
 from sb3_hybrid.common.optim import step_optimizer, zero_grad
 
 
@@ -120,3 +123,35 @@ def test_zero_grad_drops_every_gradient():
     net(th.ones(3, 5)).sum().backward()
     zero_grad(sgd)  # another optimizer: its own zero_grad, which drops them too
     assert all(p.grad is None for p in net.parameters())
+
+
+def test_tsmpdqn_trains_through_the_kernel_call_as_through_torchs_step(monkeypatch):
+    """The same run with torch's step and with step_optimizer: the same weights and Adam moments; after the first
+    step (which makes Adam's state) TSMPDQN's own steps never call Adam.step."""
+
+    def trained() -> list[th.Tensor]:
+        model = TSMPDQN("MlpPolicy", HybridReachEnv(), learning_starts=32, batch_size=16, seed=0,
+                        policy_kwargs={"net_arch": [16]})
+        model.learn(40)
+        model.learn(56, reset_num_timesteps=False)
+        optimizers = (model.actor.optimizer, model.critic.optimizer)
+        moments = [t for opt in optimizers for s in opt.state.values() for t in s.values()]
+        return [p.detach().clone() for p in model.policy.parameters()] + moments
+
+    with monkeypatch.context() as patch:
+        patch.setattr(tsmpdqn_module, "step_optimizer", lambda optimizer: optimizer.step())
+        patch.setattr(tsmpdqn_module, "zero_grad", lambda optimizer: optimizer.zero_grad())
+        torchs = trained()
+    torch_step = th.optim.Adam.step
+    calls = [0]
+
+    def counting(self, *args, **kwargs):
+        calls[0] += 1
+        return torch_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(th.optim.Adam, "step", counting)
+    ours = trained()
+    assert calls[0] == 2  # the actor's and the critic's first step only (9 learn steps each)
+    assert len(ours) == len(torchs)
+    for a, b in zip(ours, torchs, strict=True):
+        assert th.equal(a, b)
