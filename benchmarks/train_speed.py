@@ -20,7 +20,9 @@ line also splits a primitive's time: ``env_ms`` (the env's own ``step``, timed w
 machine's speed: it runs this script twice, as two processes (this tree's code, and ``TREE``'s through
 ``PYTHONPATH``), and lets only one of them run at a time, switching every ``--slice`` seconds (SIGSTOP /
 SIGCONT), so that both meet the same machine over the same minutes; it prints both lines and the ratio of their
-CPU times in ``learn`` (``cpu_s``; a stopped process uses none, so its wall time is not the measure here).
+CPU times in ``learn`` (``cpu_s``; a stopped process uses none, so its wall time is not the measure here). Both
+train from this tree's hyperparams file (``--hyperparams`` to choose another), so that only the code differs.
+``robot_s_per_primitive`` is the robot time a primitive ran: the env's time per primitive follows the policy.
 
     python benchmarks/train_speed.py [--primitives 30000] [--seed 0] [--n-envs 1] [--threads 1] [--overlap thread process]
     python benchmarks/train_speed.py --against <other checkout> [--slice 5] [--primitives 30000] [--seed 0]
@@ -58,9 +60,10 @@ clock = time.perf_counter
 EVAL_SEEDS = range(10_000, 10_100)
 
 
-def shipped_hyperparams(env_id: str) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The algorithm keywords and env kwargs of ``hyperparams/tsmpdqn.yml`` for ``env_id`` (of the tree imported)."""
-    path = Path(sb3_hybrid.__file__).parent.parent / "hyperparams" / "tsmpdqn.yml"
+def shipped_hyperparams(env_id: str, path: Path | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The algorithm keywords and env kwargs for ``env_id`` of a hyperparams file (by default the imported tree's
+    ``hyperparams/tsmpdqn.yml``); keywords the imported TSMPDQN does not take are left out."""
+    path = path or Path(sb3_hybrid.__file__).parent.parent / "hyperparams" / "tsmpdqn.yml"
     entry = dict(yaml.safe_load(path.read_text())[env_id])
     env_kwargs = entry.pop("env_kwargs", {})
     accepted = inspect.signature(TSMPDQN.__init__).parameters
@@ -93,20 +96,22 @@ class StepTimer(gym.Wrapper):
 
 
 class EnvTime(BaseCallback):
-    """Sums ``info["env_step_s"]`` over the run."""
+    """Sums ``info["env_step_s"]`` and the robot time the primitives took (``info["duration"]``) over the run."""
 
     def __init__(self) -> None:
         super().__init__()
         self.total = 0.0
+        self.robot_time = 0.0
 
     def _on_step(self) -> bool:
         self.total += sum(info.get("env_step_s", 0.0) for info in self.locals["infos"])
+        self.robot_time += sum(info.get("duration", 0.0) for info in self.locals["infos"])
         return True
 
 
 def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
     """One training run and its evaluation; ``overlap``: ``None`` (the plain loop), ``"thread"`` or ``"process"``."""
-    kwargs, env_kwargs = shipped_hyperparams(ENV_ID)
+    kwargs, env_kwargs = shipped_hyperparams(ENV_ID, args.hyperparams)
     subprocesses = overlap == "process" or (overlap is None and args.n_envs > 1)
     vec_cls = SubprocVecEnv if subprocesses else DummyVecEnv
     env = make_vec_env(
@@ -144,7 +149,10 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
         # this process's CPU time in learn (its threads too, not SubprocVecEnv workers): what --against compares
         "cpu_s": round(cpu, 1),
         "primitives_per_s": round(args.primitives / wall, 1),
+        "hyperparams": str(args.hyperparams or "the tree's own"),
         "env_ms": round(1e3 * env_time.total / model.num_timesteps, 3),
+        # the physics a primitive ran (robot time, s): a policy that pushes longer makes every env step longer
+        "robot_s_per_primitive": round(env_time.robot_time / model.num_timesteps, 4),
         "train_ms": round(1e3 * train_time[0] / model.num_timesteps, 3),
         "gradient_steps_done": int(model._n_updates),
         "success_rate_100": rate,
@@ -157,8 +165,10 @@ def run_against(args: argparse.Namespace) -> None:
     ``args.slice`` seconds, and print both results and the ratio of their CPU times in ``learn``."""
     here = Path(sb3_hybrid.__file__).parent.parent
     trees = {"this": here, "against": Path(args.against).resolve()}
+    # Both trees train from one file (this tree's unless --hyperparams), so that only the code differs.
+    default_yml = here / "hyperparams" / "tsmpdqn.yml"
     command = [sys.executable, str(Path(__file__).resolve()), "--primitives", str(args.primitives), "--seed", str(args.seed),
-               "--threads", str(args.threads), "--cpu-clock"]
+               "--threads", str(args.threads), "--cpu-clock", "--hyperparams", str(args.hyperparams or default_yml)]
     processes = {}
     for name, tree in trees.items():
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
@@ -213,6 +223,7 @@ def main() -> None:
     )
     parser.add_argument("--against", help="another source tree: run both, one at a time in turns, and compare CPU times")
     parser.add_argument("--slice", type=float, default=5.0, help="with --against: seconds per turn")
+    parser.add_argument("--hyperparams", type=Path, help="tsmpdqn hyperparams file (default: the imported tree's)")
     parser.add_argument("--cpu-clock", action="store_true", help="env_ms and train_ms in CPU time (plain runs only)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
