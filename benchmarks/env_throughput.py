@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import mujoco
@@ -26,19 +27,23 @@ import peg_envs.robots.mujoco_robot  # also registers the ids
 from peg_envs.primitives import make_primitive, validate_action
 
 
-class _TimedMujoco:
-    """The ``mujoco`` module as the simulated robot sees it, with the time of its ``mj_step`` calls summed."""
+class TimedMujoco:
+    """The ``mujoco`` module as the simulated robot sees it, with the time of its ``mj_step`` calls summed.
 
-    def __init__(self) -> None:
+    :param clock: the clock they are timed with (seconds)
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self.step_seconds = 0.0
+        self.clock = clock
 
     def __getattr__(self, name: str) -> object:
         return getattr(mujoco, name)
 
     def mj_step(self, *args: object) -> None:
-        start = time.perf_counter()
+        start = self.clock()
         mujoco.mj_step(*args)
-        self.step_seconds += time.perf_counter() - start
+        self.step_seconds += self.clock() - start
 
 
 def main() -> None:
@@ -47,7 +52,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--split", action="store_true", help="also time the env's own mj_step calls")
     args = parser.parse_args()
-    timed = _TimedMujoco()
+    timed = TimedMujoco()
     if args.split:
         peg_envs.robots.mujoco_robot.mujoco = timed  # type: ignore[assignment]
 

@@ -15,6 +15,7 @@ SubprocVecEnv), and prints one JSON line per run and a last one with each run's 
 line also splits a primitive's time: ``env_ms`` (the env's own ``step``, timed where it runs) and ``train_ms``
 (``model.train``, timed in the learner); overlapped, the two overlap and each includes its waits for the GIL.
 
+``--split`` also times the robot's ``mj_step`` calls (``mj_step_ms``: the physics in a primitive's env time).
 ``--cpu-clock`` takes ``env_ms`` and ``train_ms`` in the thread's CPU time instead of wall time (plain runs).
 ``--against TREE`` compares two source trees on one core without either's numbers drifting apart with the
 machine's speed: it runs this script twice, as two processes (this tree's code, and ``TREE``'s through
@@ -49,9 +50,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-import peg_envs  # noqa: F401  (registers the ids)
+import peg_envs.robots.mujoco_robot  # also registers the ids
 import sb3_hybrid
 from sb3_hybrid import TSMPDQN
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from env_throughput import TimedMujoco  # a sibling script
 
 ENV_ID = "PegSquare-v0"
 #: the clock of the env and train splits: wall time, or this thread's CPU time (``--cpu-clock``, which ``--against``
@@ -130,10 +134,14 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
         train_time[0] += clock() - start
 
     model.train = timed_train  # type: ignore[method-assign]
+    timed_mujoco = TimedMujoco(clock)
+    if args.split:  # the robot's mujoco module, with its mj_step calls timed
+        peg_envs.robots.mujoco_robot.mujoco = timed_mujoco  # type: ignore[assignment]
     env_time = EnvTime()
     start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(args.primitives, callback=env_time)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    physics = timed_mujoco.step_seconds  # before the evaluation steps the env too
     env.close()
     rate = success_rate(model, env_kwargs)
     return {
@@ -154,6 +162,7 @@ def run(args: argparse.Namespace, overlap: str | None) -> dict[str, Any]:
         # the physics a primitive ran (robot time, s): a policy that pushes longer makes every env step longer
         "robot_s_per_primitive": round(env_time.robot_time / model.num_timesteps, 4),
         "train_ms": round(1e3 * train_time[0] / model.num_timesteps, 3),
+        **({"mj_step_ms": round(1e3 * physics / model.num_timesteps, 3)} if args.split else {}),
         "gradient_steps_done": int(model._n_updates),
         "success_rate_100": rate,
         "numpy": np.__version__,
@@ -169,6 +178,7 @@ def run_against(args: argparse.Namespace) -> None:
     default_yml = here / "hyperparams" / "tsmpdqn.yml"
     command = [sys.executable, str(Path(__file__).resolve()), "--primitives", str(args.primitives), "--seed", str(args.seed),
                "--threads", str(args.threads), "--cpu-clock", "--hyperparams", str(args.hyperparams or default_yml)]
+    command += ["--split"] if args.split else []
     processes = {}
     for name, tree in trees.items():
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
@@ -224,12 +234,14 @@ def main() -> None:
     parser.add_argument("--against", help="another source tree: run both, one at a time in turns, and compare CPU times")
     parser.add_argument("--slice", type=float, default=5.0, help="with --against: seconds per turn")
     parser.add_argument("--hyperparams", type=Path, help="tsmpdqn hyperparams file (default: the imported tree's)")
+    parser.add_argument("--split", action="store_true", help="also time the robot's mj_step calls (mj_step_ms; plain runs)")
     parser.add_argument("--cpu-clock", action="store_true", help="env_ms and train_ms in CPU time (plain runs only)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    if args.cpu_clock:
+    if args.cpu_clock or args.split:
         if args.overlap or args.n_envs != 1:
-            parser.error("--cpu-clock times plain one-env runs only (a thread's CPU time leaves out its waits)")
+            parser.error("--cpu-clock and --split time plain one-env runs only (a thread's CPU time leaves out its waits)")
+    if args.cpu_clock:
         global clock
         clock = time.thread_time
     if args.against:
