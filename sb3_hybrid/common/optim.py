@@ -13,9 +13,12 @@ import torch as th
 from torch.optim import optimizer as _torch_optimizer
 
 
-def _fused_adam_arguments(optimizer: th.optim.Optimizer) -> list[tuple[dict, list[th.Tensor], list[th.Tensor]]] | None:
-    """Per parameter group: the group, its tensors (every one with a gradient and an initialised state) and their
-    gradients; ``None`` unless ``optimizer.step()`` would run exactly one fused Adam kernel call per group on them."""
+def _fused_adam_arguments(
+    optimizer: th.optim.Optimizer,
+) -> list[tuple[dict, list[th.Tensor], list[th.Tensor], list[dict]]] | None:
+    """Per non-empty parameter group: the group, its tensors (every one with a gradient and an initialised state),
+    their gradients and their states; ``None`` unless ``optimizer.step()`` would run exactly one fused Adam kernel
+    call per group on them."""
     if type(optimizer) not in (th.optim.Adam, th.optim.AdamW):
         return None
     # Step hooks, and an instance-level step (a learning-rate scheduler counts the calls through one), need the call.
@@ -31,14 +34,17 @@ def _fused_adam_arguments(optimizer: th.optim.Optimizer) -> list[tuple[dict, lis
         if not group["fused"] or group["differentiable"] or group["amsgrad"] or isinstance(group["lr"], th.Tensor):
             return None
         params = group["params"]
+        if not params:
+            continue
         grads = [p.grad for p in params]
+        states: list[dict] = [state.get(p) or {} for p in params]  # empty: lazy state not made yet
         # Missing gradients (a frozen or unused tensor), sparse ones, lazy state still to create, or several devices
         # or dtypes (torch groups those and calls the kernel once per group): torch's own step.
-        if any(g is None or g.is_sparse for g in grads) or not all(state.get(p) for p in params):
+        if any(g is None or g.is_sparse for g in grads) or not all(states):
             return None
-        if params and len({(p.device, p.dtype) for p in params}) != 1:
+        if len({(p.device, p.dtype) for p in params}) != 1:
             return None
-        groups.append((group, params, grads))
+        groups.append((group, params, grads, states))
     return groups
 
 
@@ -65,11 +71,7 @@ def step_optimizer(optimizer: th.optim.Optimizer) -> None:
     if groups is None:
         optimizer.step()
         return
-    state = optimizer.state
-    for group, params, grads in groups:
-        if not params:
-            continue
-        states = [state[p] for p in params]
+    for group, params, grads, states in groups:
         steps = [s["step"] for s in states]
         beta1, beta2 = group["betas"]
         # += 1 with a one-element tensor: the same float additions as torch's ``_foreach_add_(steps, 1)``, without
