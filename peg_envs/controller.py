@@ -24,6 +24,7 @@ past it on the impedance's momentum: free translations move 25 mm and free rotat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +45,8 @@ _STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity"
 
 def non_finite_fields(state: ToolState) -> list[str]:
     """Names of the fields of ``state`` holding NaN or infinity (a broken sensor or driver); empty if none."""
+    if math.isfinite(sum(state.floats())):  # NaN and infinities survive a sum (a sum's overflow takes the slow path)
+        return []
     bad = [name for name in _STATE_FIELDS if not np.all(np.isfinite(getattr(state, name)))]
     return [*bad, "time"] if not math.isfinite(state.time) else bad
 
@@ -106,6 +109,38 @@ class PrimitiveResult:
     detail: str = ""
 
 
+class _StatesAsFloats:
+    """A robot's :meth:`~Robot.command_twist` as the controller's loop calls it: the twist as six floats in, the state's
+    floats out; the state itself is kept, so that an exit hands on what the robot returned, extras included."""
+
+    def __init__(self, robot: Robot, start: ToolState) -> None:
+        self.robot = robot
+        self.state = start
+
+    def command(self, twist: tuple[float, ...]) -> tuple[float, ...]:
+        self.state = self.robot.command_twist(np.array(twist))
+        return self.state.floats()
+
+    def state_of(self, values: tuple[float, ...]) -> ToolState:
+        return self.state
+
+
+def _period_stepper(robot: Robot, start: ToolState) -> tuple[Callable[[tuple[float, ...]], tuple[float, ...]],
+                                                             Callable[[tuple[float, ...]], ToolState]]:
+    """What the controller's loop calls each control period (twist floats -> state floats), and how it gets the
+    :class:`ToolState` of those floats when it exits.
+
+    A robot whose class has a ``command_twist_floats`` method (the simulated one: optional, like ``tare``) returns the
+    floats and makes no ToolState a period; any other robot runs through its ``command_twist``. The method is looked
+    up on the class, so that a wrapper that hands on unknown attributes (``__getattr__``) keeps its own
+    ``command_twist`` in the loop.
+    """
+    if getattr(type(robot), "command_twist_floats", None) is not None:
+        return robot.command_twist_floats, ToolState.from_floats  # type: ignore[attr-defined]
+    states = _StatesAsFloats(robot, start)
+    return states.command, states.state_of
+
+
 class PrimitiveController:
     """Executes primitives on a robot.
 
@@ -142,30 +177,46 @@ class PrimitiveController:
         # compare the projection with f_lim in N: a torque (rotation) counts at the lever arm
         limit = primitive.f_lim * primitive.lever_arm if rotation else primitive.f_lim
         approach = speed * robot.control_period * self.approach_periods
-        done_at = primitive.travel_limit * (1.0 - self.travel_tolerance)
+        travel_limit = primitive.travel_limit
+        done_at = travel_limit * (1.0 - self.travel_tolerance)
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
         x0, y0, z0 = p0.tolist()
         aw, ax, ay, az = q0_inv.tolist()
         timeout = primitive.timeout
-        max_force2, max_torque2, workspace = self.safety_force**2, self.safety_torque**2, self.workspace
+        max_force2, max_torque2 = self.safety_force**2, self.safety_torque**2
+        # the workspace check of Workspace.contains, inlined (a call per period costs more than the comparisons)
+        if self.workspace is None:
+            bx0 = by0 = bz0 = min_cos_tilt = -math.inf
+            bx1 = by1 = bz1 = math.inf
+        else:
+            bx0, by0, bz0, bx1, by1, bz1 = self.workspace._bounds
+            min_cos_tilt = self.workspace._min_cos_tilt
+        command, state_of = _period_stepper(robot, start)
+        cruise = tuple(twist.tolist())
+        t_x, t_y, t_z, t_rx, t_ry, t_rz = cruise
         travel, steps, reason, detail = 0.0, 0, "timeout", ""
-        state = start
+        state, values = start, None
         try:
             while True:
-                remaining = primitive.travel_limit - travel
-                cmd = twist if remaining >= approach else twist * max(remaining / approach, 0.0)
-                state = robot.command_twist(cmd)
+                remaining = travel_limit - travel
+                if remaining >= approach:
+                    values = command(cruise)
+                else:
+                    f = max(remaining / approach, 0.0)
+                    values = command((t_x * f, t_y * f, t_z * f, t_rx * f, t_ry * f, t_rz * f))
                 steps += 1
-                # The safety checks of safety_violation, on plain floats read once: this runs every control period.
-                px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, time = state.floats()
+                # The safety checks of safety_violation, on plain floats: this runs every control period.
+                px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, time = values
                 # NaN and infinities survive the sum, and fail every comparison: both end up in the slow path.
-                finite = math.isfinite(time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
+                # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
                 if not (
                     fx * fx + fy * fy + fz * fz <= max_force2
                     and tx * tx + ty * ty + tz * tz <= max_torque2
-                    and finite
-                    and (workspace is None or workspace.contains(px, py, pz, qx, qy))
+                    and math.isfinite(time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
+                    and bx0 <= px <= bx1 and by0 <= py <= by1 and bz0 <= pz <= bz1
+                    and 1.0 - 2.0 * (qx * qx + qy * qy) >= min_cos_tilt
                 ):
+                    state = state_of(values)
                     detail = self.safety_violation(state)  # says what broke
                     reason = "fault" if detail.startswith(NON_FINITE) else "safety"
                     break
@@ -193,6 +244,8 @@ class PrimitiveController:
             state = robot.stop()
         except RobotFault as err:
             reason, detail = "fault", str(err)
+            if values is not None:  # the state of the last period that ran
+                state = state_of(values)
         if rotation:
             travel = quat_angle(quat_mul(q0_inv, state.quaternion))
         else:

@@ -43,6 +43,9 @@ from peg_envs.robots.base import ToolState
 from peg_envs.rotations import quat_mul, quat_rotate, quat_rotate_rows, quat_to_rotvec, yaw_quat
 
 _OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
+_OBS_BOUND_64 = _OBS_BOUND.astype(np.float64)
+# what each observation entry's SI value is multiplied by: cm, degrees, cm/s, degrees/s, N, N cm
+_OBS_SCALE = np.array([100.0] * 3 + [180.0 / math.pi] * 3 + [100.0] * 3 + [180.0 / math.pi] * 3 + [1.0] * 3 + [100.0] * 3)
 
 
 @dataclass(frozen=True)
@@ -175,22 +178,20 @@ class PegTask:
     def observation(state: ToolState, nominal: HolePose) -> np.ndarray:
         """The agent's observation: the tool state in the nominal hole frame (see the module table)."""
         inv = yaw_quat(-nominal.yaw)
-        q_rel = quat_mul(inv, state.quaternion)
-        rows = np.stack(
-            [state.position - nominal.position, state.linear_velocity, state.angular_velocity, state.force, state.torque]
-        )
-        position, linear_velocity, angular_velocity, force, torque = quat_rotate_rows(inv, rows)
-        obs = np.concatenate(
-            [
-                position * 100.0,
-                np.degrees(quat_to_rotvec(q_rel)),
-                linear_velocity * 100.0,
-                np.degrees(angular_velocity),
-                force,
-                torque * 100.0,
-            ]
-        )
-        return np.clip(np.nan_to_num(obs), -_OBS_BOUND, _OBS_BOUND).astype(np.float32)
+        values = state.floats()
+        # position relative to the hole, linear and angular velocity, force, torque: one (5, 3) array, one rotation
+        rows = np.array((*values[0:3], *values[7:19])).reshape(5, 3)
+        rows[0] -= nominal.position
+        rotated = quat_rotate_rows(inv, rows)
+        obs = np.empty(18)
+        obs[0:3] = rotated[0]
+        obs[3:6] = quat_to_rotvec(quat_mul(inv, values[3:7]))
+        obs[6:18] = rotated[1:].reshape(12)
+        obs *= _OBS_SCALE  # the units of the module table (x * 180 / pi is what np.degrees computes)
+        np.maximum(obs, -_OBS_BOUND_64, out=obs)  # np.clip's work, without its Python wrapper
+        np.minimum(obs, _OBS_BOUND_64, out=obs)
+        obs[np.isnan(obs)] = 0.0  # a NaN reading reads as 0; infinities are clipped to the bound above
+        return obs.astype(np.float32)
 
     # --- reset ---------------------------------------------------------------------------------------------------
     def sample_hole_pose(self, rng: np.random.Generator, nominal: HolePose) -> HolePose:

@@ -15,6 +15,7 @@ torque about the tool point directly, the same wrench a wrist sensor gives after
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -28,6 +29,8 @@ _G = 9.81
 # joint speed (m/s, rad/s) beyond which the simulation counts as diverging; PegSquare-v0 and the other tasks
 # peak at 0.02 m/s and 0.25 rad/s under random and scripted actions
 _UNSTABLE_SPEED = 10.0
+# the joint rates in the actuators' ctrl while no twist is commanded
+_ZERO_RATES = (0.0,) * 6
 #: default control period of the simulated robot (s)
 CONTROL_PERIOD = 0.03
 
@@ -175,7 +178,11 @@ class MujocoRobot(Robot):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._hole_body = self.model.body("hole").id
-        self._ctrl = self.data.ctrl  # views into the MjData buffers, which live as long as the data
+        # views into the MjData buffers, which live as long as the data: each MjData attribute read makes a new array
+        self._ctrl = self.data.ctrl
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
+        self._sensordata = self.data.sensordata
         self._tip_xmat_flat = self.data.site_xmat[self.model.site("tip").id]  # a view, updated in place
         self._noise_std = np.array([force_noise] * 3 + [torque_noise] * 3)
         self._rng = np.random.default_rng(seed)
@@ -186,6 +193,8 @@ class MujocoRobot(Robot):
         self._raw_wrench = not (force_noise or torque_noise) and filter_cutoff is None
         self._filtered = np.zeros(6)
         self.fault: str | None = None
+        # the six joint rates the actuators' ctrl holds (every write of ctrl sets it): a repeated twist skips the write
+        self._rates = _ZERO_RATES
 
     # --- simulation-only API -------------------------------------------------------------------------------
     def set_hole_pose(self, position: np.ndarray, yaw: float) -> None:
@@ -193,6 +202,7 @@ class MujocoRobot(Robot):
         self.model.body_pos[self._hole_body] = position
         self.model.body_quat[self._hole_body] = yaw_quat(yaw)
         mujoco.mj_resetData(self.model, self.data)
+        self._rates = _ZERO_RATES
         self.fault = None
 
     def seed(self, seed: int | None) -> None:
@@ -204,17 +214,33 @@ class MujocoRobot(Robot):
         return self._state()
 
     def command_twist(self, twist: np.ndarray) -> ToolState:
+        return ToolState.from_floats(self.command_twist_floats(twist.tolist()))
+
+    def command_twist_floats(self, twist: Sequence[float]) -> tuple[float, ...]:
+        """:meth:`command_twist` for a caller that reads the state's floats only (the primitive controller, every
+        control period): the same physics, the state as :meth:`ToolState.floats` gives it, no ToolState made.
+
+        :param twist: (vx, vy, vz, wx, wy, wz), m/s and rad/s, base frame
+        :return: the 20 floats of the tool state at the end of the period
+        """
         if self.fault is not None:
             raise RobotFault(self.fault)
         d = self.data
-        vx, vy, vz, wx, wy, wz = twist.tolist()
+        vx, vy, vz, wx, wy, wz = twist
         ry, rp, rr = self._hinge_rates(wx, wy, wz) if (wx or wy or wz) else (0.0, 0.0, 0.0)
-        # the integrators take the rates, the feed-forward motors the same rates (their gear is kv)
-        self._ctrl[:] = (vx, vy, vz, ry, rp, rr, vx, vy, vz, ry, rp, rr)
+        rates = (vx, vy, vz, ry, rp, rr)
+        if rates != self._rates:  # a primitive holds one twist for most of its periods, and the write costs 0.5 us
+            # the integrators take the rates, the feed-forward motors the same rates (their gear is kv)
+            self._ctrl[:] = rates + rates
+            self._rates = rates
         t0 = d.time
         mujoco.mj_step(self.model, d, self._n_sub)
-        self._check_fault(t0)
-        return self._state()
+        # _check_fault's tests, inlined (a call per period costs about as much); it names what broke
+        ncon = d.ncon
+        if (d.time <= t0 or (ncon and min(d.contact.dist[:ncon].tolist()) < -self.max_penetration)
+                or not max(map(abs, self._qvel.tolist())) <= _UNSTABLE_SPEED):
+            self._check_fault(t0)
+        return self._floats()
 
     def stop(self) -> ToolState:
         """Zero the twist, re-anchor the set-point at the measured pose (so no contact preload remains; with
@@ -222,6 +248,7 @@ class MujocoRobot(Robot):
         ``stop_periods`` control periods."""
         d = self.data
         d.ctrl[:] = 0.0
+        self._rates = _ZERO_RATES
         if not self.stop_keeps_preload:
             d.act[:] = d.qpos[:6]
         if self.fault is None:  # a faulted simulation is left as it is: stop must always be safe to call
@@ -242,6 +269,7 @@ class MujocoRobot(Robot):
         d.qvel[:] = 0.0
         d.act[:] = d.qpos[:6]
         d.ctrl[:] = 0.0
+        self._rates = _ZERO_RATES
         mujoco.mj_forward(self.model, d)
         t0 = d.time
         mujoco.mj_step(self.model, d, self._n_sub)
@@ -261,24 +289,25 @@ class MujocoRobot(Robot):
     # --- internals ---------------------------------------------------------------------------------------------
     def _hinge_rates(self, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
         """Rates of the (yaw, pitch, roll) hinges that give the world-frame angular velocity (wx, wy, wz)."""
-        yaw, pitch = self.data.qpos[3:5].tolist()
+        _, _, _, yaw, pitch, _ = self._qpos.tolist()
         cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
         # inverse of w = yaw_rate z + pitch_rate Rz(yaw) y + roll_rate Rz(yaw) Ry(pitch) x
         roll_rate = (cy * wx + sy * wy) / cp
         return wz + sp * roll_rate, -sy * wx + cy * wy, roll_rate
 
     def _state(self) -> ToolState:
-        d = self.data
+        return ToolState.from_floats(self._floats())
+
+    def _floats(self) -> tuple[float, ...]:
         # position, quaternion, linear and angular velocity (13), then the force and torque sensors (6)
-        readings = d.sensordata.tolist()
+        px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, s0, s1, s2, s3, s4, s5 = self._sensordata.tolist()
         # MuJoCo's force/torque sensors give the wrench the driver exerts on the peg (site frame, torque about
         # the tip): after tare and at quasi-static motion, the external wrench on the peg is its negative
         if self._raw_wrench:
             f0, f1, f2, t0, t1, t2 = self._tare_floats
-            s0, s1, s2, s3, s4, s5 = readings[13:19]
             fx, fy, fz, tx, ty, tz = f0 - s0, f1 - s1, f2 - s2, t0 - s3, t1 - s4, t2 - s5
         else:
-            local = self._tare - np.array(readings[13:19])
+            local = self._tare - np.array((s0, s1, s2, s3, s4, s5))
             if self.force_noise or self.torque_noise:
                 local += self._rng.normal(0.0, 1.0, 6) * self._noise_std
             if self.filter_cutoff is not None:
@@ -287,17 +316,15 @@ class MujocoRobot(Robot):
             fx, fy, fz, tx, ty, tz = local.tolist()
         # rotate to the base frame in plain floats: numpy's matmul costs more than the arithmetic at 3 x 3
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._tip_xmat_flat.tolist()
-        return ToolState.from_floats(
-            (
-                *readings[:13],
-                r00 * fx + r01 * fy + r02 * fz,
-                r10 * fx + r11 * fy + r12 * fz,
-                r20 * fx + r21 * fy + r22 * fz,
-                r00 * tx + r01 * ty + r02 * tz,
-                r10 * tx + r11 * ty + r12 * tz,
-                r20 * tx + r21 * ty + r22 * tz,
-                d.time,
-            )
+        return (
+            px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz,
+            r00 * fx + r01 * fy + r02 * fz,
+            r10 * fx + r11 * fy + r12 * fz,
+            r20 * fx + r21 * fy + r22 * fz,
+            r00 * tx + r01 * ty + r02 * tz,
+            r10 * tx + r11 * ty + r12 * tz,
+            r20 * tx + r21 * ty + r22 * tz,
+            self.data.time,
         )
 
     def _check_fault(self, t0: float) -> None:
