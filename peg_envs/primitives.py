@@ -147,6 +147,14 @@ def parameter_slice(k: int) -> slice:
     return slice(start, start + ACTION_PARAMETER_SIZES[k])
 
 
+# each primitive type's slice of the parameters and its bounds there (float64, as the parameters are clipped)
+_PARAMETER_BOUNDS = tuple(
+    (parameter_slice(k), PARAM_LOW[parameter_slice(k)].astype(np.float64), PARAM_HIGH[parameter_slice(k)].astype(np.float64))
+    for k in range(len(ACTION_PARAMETER_SIZES))
+)
+_TYPES = tuple(PrimitiveType)
+
+
 def capped_velocity(v: np.ndarray, min_speed_fraction: float) -> np.ndarray:
     """A velocity in units of the maximum speed with its norm capped at 1; under ``min_speed_fraction`` it is zero.
 
@@ -167,8 +175,11 @@ def make_primitive(k: int, params: np.ndarray, config: PrimitiveConfig = Primiti
     Parameters are clipped to the Box (the convention for continuous actions, as SB3 clips them), then the
     velocity vector's norm is capped at 1.
     """
-    x = np.clip(params[parameter_slice(k)], PARAM_LOW[parameter_slice(k)], PARAM_HIGH[parameter_slice(k)])
-    kind = PrimitiveType(k)
+    if not 0 <= k < len(_TYPES):
+        raise ValueError(f"primitive type k must be in 0..{len(_TYPES) - 1}, got {k}")
+    where, low, high = _PARAMETER_BOUNDS[k]
+    x = np.minimum(np.maximum(params[where], low), high)  # np.clip's work without its Python wrapper
+    kind = _TYPES[k]
     twist = np.zeros(6)
     if kind is PrimitiveType.INSERTION:
         twist[2] = -config.v_max

@@ -9,13 +9,14 @@ use them as well.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
+def quat_mul(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``); plain floats in are the fastest."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return np.array(

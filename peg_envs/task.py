@@ -185,7 +185,7 @@ class PegTask:
         rotated = quat_rotate_rows(inv, rows)
         obs = np.empty(18)
         obs[0:3] = rotated[0]
-        obs[3:6] = quat_to_rotvec(quat_mul(inv, values[3:7]))
+        obs[3:6] = quat_to_rotvec(quat_mul(inv.tolist(), values[3:7]))  # the product in floats: numpy's scalars cost 2 us
         obs[6:18] = rotated[1:].reshape(12)
         obs *= _OBS_SCALE  # the units of the module table (x * 180 / pi is what np.degrees computes)
         np.maximum(obs, -_OBS_BOUND_64, out=obs)  # np.clip's work, without its Python wrapper

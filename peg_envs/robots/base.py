@@ -146,6 +146,12 @@ class Robot(abc.ABC):
     Implementations command a twist for one control period at a time; holding the same twist over many
     periods is how the controller executes a primitive. ``stop`` must bring the tool to rest and is
     always safe to call.
+
+    Two methods are optional and duck-typed: ``tare()`` (zero the F/T sensor) and
+    ``command_twist_floats(twist)``, which a simulated robot defines so that the controller's loop makes no
+    :class:`ToolState` a period: the same as ``command_twist(np.array(twist)).floats()``, with the twist as six
+    floats. The controller looks the latter up on the robot's class, so that a wrapper that hands unknown
+    attributes on to a robot it wraps still has its own ``command_twist`` called.
     """
 
     #: seconds a single :meth:`command_twist` holds its twist

@@ -236,11 +236,11 @@ class MujocoRobot(Robot):
         t0 = d.time
         mujoco.mj_step(self.model, d, self._n_sub)
         # _check_fault's tests, inlined (a call per period costs about as much); it names what broke
-        ncon = d.ncon
-        if (d.time <= t0 or (ncon and min(d.contact.dist[:ncon].tolist()) < -self.max_penetration)
+        time, ncon = d.time, d.ncon
+        if (time <= t0 or (ncon and min(d.contact.dist[:ncon].tolist()) < -self.max_penetration)
                 or not max(map(abs, self._qvel.tolist())) <= _UNSTABLE_SPEED):
             self._check_fault(t0)
-        return self._floats()
+        return self._floats(time)
 
     def stop(self) -> ToolState:
         """Zero the twist, re-anchor the set-point at the measured pose (so no contact preload remains; with
@@ -296,9 +296,10 @@ class MujocoRobot(Robot):
         return wz + sp * roll_rate, -sy * wx + cy * wy, roll_rate
 
     def _state(self) -> ToolState:
-        return ToolState.from_floats(self._floats())
+        return ToolState.from_floats(self._floats(self.data.time))
 
-    def _floats(self) -> tuple[float, ...]:
+    def _floats(self, time: float) -> tuple[float, ...]:
+        """The state's 20 floats (:meth:`ToolState.floats`) at the robot clock's ``time`` (s), which the caller has read."""
         # position, quaternion, linear and angular velocity (13), then the force and torque sensors (6)
         px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, s0, s1, s2, s3, s4, s5 = self._sensordata.tolist()
         # MuJoCo's force/torque sensors give the wrench the driver exerts on the peg (site frame, torque about
@@ -324,7 +325,7 @@ class MujocoRobot(Robot):
             r00 * tx + r01 * ty + r02 * tz,
             r10 * tx + r11 * ty + r12 * tz,
             r20 * tx + r21 * ty + r22 * tz,
-            self.data.time,
+            time,
         )
 
     def _check_fault(self, t0: float) -> None:
