@@ -40,6 +40,8 @@ SAFETY_TORQUE = 3.0
 MAX_TILT = math.radians(20.0)
 #: how the detail of a ``"fault"`` exit on a NaN or infinite reading from the robot begins
 NON_FINITE = "non-finite reading from the robot"
+# Workspace.limits of no workspace: every finite pose is inside
+_NO_LIMITS = (-math.inf, -math.inf, -math.inf, math.inf, math.inf, math.inf, -math.inf)
 _STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
 
 
@@ -71,11 +73,10 @@ class Workspace:
         object.__setattr__(self, "_bounds", tuple(float(v) for v in (*self.low, *self.high)))
         object.__setattr__(self, "_min_cos_tilt", math.cos(self.max_tilt))
 
-    def contains(self, x: float, y: float, z: float, qx: float, qy: float) -> bool:
-        """Whether a tool point (m) and the x, y components of its quaternion are inside; NaN is outside."""
-        x0, y0, z0, x1, y1, z1 = self._bounds
-        # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
-        return x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1 and 1.0 - 2.0 * (qx * qx + qy * qy) >= self._min_cos_tilt
+    def limits(self) -> tuple[float, ...]:
+        """The box's corners and the cosine of the largest tilt as 7 plain floats, (x0, y0, z0, x1, y1, z1, cos): the
+        controller tests them every control period, inlined, where numpy's per-call overhead would dominate."""
+        return (*self._bounds, self._min_cos_tilt)
 
     def violation(self, state: ToolState) -> str | None:
         x, y, z = state.position.tolist()
@@ -184,13 +185,8 @@ class PrimitiveController:
         aw, ax, ay, az = q0_inv.tolist()
         timeout = primitive.timeout
         max_force2, max_torque2 = self.safety_force**2, self.safety_torque**2
-        # the workspace check of Workspace.contains, inlined (a call per period costs more than the comparisons)
-        if self.workspace is None:
-            bx0 = by0 = bz0 = min_cos_tilt = -math.inf
-            bx1 = by1 = bz1 = math.inf
-        else:
-            bx0, by0, bz0, bx1, by1, bz1 = self.workspace._bounds
-            min_cos_tilt = self.workspace._min_cos_tilt
+        # the workspace test inlined below (a call per period costs more than its comparisons)
+        bx0, by0, bz0, bx1, by1, bz1, min_cos_tilt = _NO_LIMITS if self.workspace is None else self.workspace.limits()
         command, state_of = _period_stepper(robot, start)
         cruise = tuple(twist.tolist())
         t_x, t_y, t_z, t_rx, t_ry, t_rz = cruise
