@@ -229,7 +229,9 @@ class MujocoRobot(Robot):
         vx, vy, vz, wx, wy, wz = twist
         ry, rp, rr = self._hinge_rates(wx, wy, wz) if (wx or wy or wz) else (0.0, 0.0, 0.0)
         rates = (vx, vy, vz, ry, rp, rr)
-        if rates != self._rates:  # a primitive holds one twist for most of its periods, and the write costs 0.5 us
+        # A primitive holds one twist for most of its periods, and the write costs 0.5 us. (Compared as numbers: rates
+        # that differ only in the sign of a zero keep the zero written before.)
+        if rates != self._rates:
             # the integrators take the rates, the feed-forward motors the same rates (their gear is kv)
             self._ctrl[:] = rates + rates
             self._rates = rates
