@@ -27,8 +27,8 @@ from gymnasium import spaces
 from stable_baselines3 import TD3
 
 from sb3_hybrid import MPDQN, TSMPDQN
-from sb3_hybrid.common.policies import MultiPassQEnsemble
 from sb3_hybrid.common.spaces import hybrid_action_layout
+from sb3_hybrid.tsmpdqn.policies import MultiPassQEnsemble
 
 OBS_DIM, N_DISCRETE, PARAMS_PER_ACTION, BATCH = 18, 3, 3, 128
 

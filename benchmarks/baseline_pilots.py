@@ -1,10 +1,12 @@
-"""Pilot runs of the table's baselines with changed hyperparameters, on tuning seeds only (issue 16).
+"""Pilot runs of the table's baselines with changed hyperparameters, on tuning seeds only.
 
     python benchmarks/baseline_pilots.py --method discrete --variants shipped lr_1e-4 --seeds 100 101 --jobs 2
     python benchmarks/baseline_pilots.py --report          # the summary table of everything run so far
     python benchmarks/baseline_pilots.py --list            # the variants and what each one changes
 
-Each run trains one method on the square with the table's budget and pipeline (``benchmarks/paper_table.py``:
+(``python -m benchmarks.baseline_pilots`` from the repository root is the same command.)
+
+Each run trains one method on the square with the table's budget and pipeline (``benchmarks.experiments``:
 the shipped hyperparams file read through RL Zoo, the variant's entries replacing the file's as ``-params``
 would, the same horizon and budget), logs the deterministic success on 20 seeded episodes every 2,500
 primitives, and ends with 100 seeded trials. Seeds 0-4 train the table and are refused here, and the
@@ -32,14 +34,21 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import paper_table as table
+if not __package__:
+    # Run as a file, Python puts benchmarks/ first on the path; the package lives one level up, as under
+    # `python -m benchmarks.baseline_pilots` from the repository root.
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-RESULTS = table.REPO / "results" / "baselines"
+from benchmarks.experiments import evaluate, store, train, zoo
+from benchmarks.experiments.cells import METHODS, REPO, SEEDS, TRANSFER_HORIZON, Cell, Settings
+
+RESULTS = REPO / "results" / "baselines"
+#: printed under the figure, so that a reader of the image knows how to regenerate it
+FIGURE_COMMAND = "python benchmarks/baseline_pilots.py --report"
 PILOT_CURVE_SEED_BASE = 30_000
 PILOT_EVAL_SEED_BASE = 40_000
 
-# sac.yml's entry before 2026-12-17 differed from today's in these keys only (RL Zoo replaces a key whole)
+# sac.yml's first entry (v1) differed from the shipped one in these keys only (RL Zoo replaces a key whole)
 _SAC_V1: dict[str, Any] = {"env_kwargs": {"max_primitives": 20}, "env_wrapper": None}
 
 #: what each variant replaces in the method's shipped hyperparams entry (empty: the file as it ships)
@@ -67,14 +76,14 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
     },
     "continuous": {
-        # the file as it ships (since 2026-12-17: 4-D twist, discounted reward to go, scaled and shaped reward)
+        # the file as it ships (4-D twist, discounted reward to go, scaled and shaped reward)
         "shipped": {},
-        # sac.yml before 2026-12-17 (the full 6-D twist, the reward to go undiscounted, no reward wrapper), the base of
+        # sac.yml's first entry (the full 6-D twist, the reward to go undiscounted, no reward wrapper), the base of
         # every variant below but the last: the rows of these variants were run with that file
         "v1": dict(_SAC_V1),
         "scaled": {**_SAC_V1, "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
         # The paper's gamma 0.95 and memory of 10,000 are per primitive; a velocity step lasts 0.3 s of the
-        # 2.55 s a primitive takes on average (paper_table.py --calibrate), so the same discount per second of
+        # 2.55 s a primitive takes on average (the paper table's --calibrate), so the same discount per second of
         # robot time is 0.95 ** (0.3 / 2.55) = 0.994 per step and the same memory is 85,000 steps. At 0.95 per
         # step SAC looks 20 steps (3 cm at full speed) ahead, less than the distance from the reset to the hole.
         "time_matched": {**_SAC_V1, "gamma": 0.994, "buffer_size": 85_000},
@@ -84,7 +93,7 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         # shaping (peg_envs.wrappers.PotentialShaping, 10 per cm of progress, the learner's gamma) pays for
         # progress from the first step and keeps the greedy policy
         "shaped": {**_SAC_V1, "env_wrapper": [{"peg_envs.wrappers.PotentialShaping": {"scale": 10.0, "gamma": 0.95}}]},
-        # Three changes together, found in an exploratory run (results/baselines/sac_exploration.py, 100% after
+        # Three changes together, found in an exploratory run (benchmarks/baselines/sac_exploration.py, 100% after
         # 60,000 steps) and now the shipped file: the reward to go discounted at the learner's gamma (one success is
         # worth about 2e4 instead of up to 3e5), all rewards times 1e-3 (goal 1 per step) with shaping 1 per cm of
         # progress (gamma 1: pays progress only, no bonus for distance), and the twist cut to (vx, vy, vz, wz)
@@ -110,23 +119,23 @@ def _run_key(row: dict[str, str]) -> tuple[str, ...]:
     return (row["method"], row["horizon"], row["variant"], row["seed"])
 
 
-def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, horizon: int) -> dict[str, Any]:
+def run_pilot(method: str, variant: str, seed: int, settings: Settings, horizon: int) -> dict[str, Any]:
     """Train one pilot and evaluate it; returns its run row (and writes its rows to the CSVs)."""
-    table._set_one_thread()
-    spec = table.METHODS[method]
+    zoo.set_one_thread()
+    spec = METHODS[method]
     overrides = VARIANTS[method][variant]
-    setup = table.zoo_setup(spec, horizon, settings, overrides=dict(overrides) or None)
-    cell = table.Cell(method, horizon, seed)
+    setup = zoo.zoo_setup(spec, horizon, settings, overrides=dict(overrides) or None)
+    cell = Cell(method, horizon, seed)
     curve: list[dict[str, Any]] = []
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"pilot_{method}_{variant}_{seed}_") as work:
         curve_seeds = range(PILOT_CURVE_SEED_BASE, PILOT_CURVE_SEED_BASE + settings.curve_episodes)
-        model, env = table.train_on_square(setup, spec, seed, settings.steps(spec, settings.budget),
-                                           table._curve_callback(spec, cell, settings, setup, curve, seeds=curve_seeds), work)
-        venv = table.make_venv(setup, spec.env_id("square"), 1, None, evaluation=True)
+        callback = evaluate.curve_callback(spec, cell, settings, setup, curve, seeds=curve_seeds)
+        model, env = train.train_on_square(setup, spec, seed, settings.steps(spec, settings.budget), callback, work)
+        venv = zoo.make_venv(setup, spec.env_id("square"), 1, None, evaluation=True)
         if setup.normalize:
-            table._sync_normalization(model.get_env(), venv)
-        rate, mean_len = table.run_trials(model, venv, range(PILOT_EVAL_SEED_BASE, PILOT_EVAL_SEED_BASE + settings.trials))
+            zoo.sync_normalization(model.get_env(), venv)
+        rate, mean_len = evaluate.run_trials(model, venv, range(PILOT_EVAL_SEED_BASE, PILOT_EVAL_SEED_BASE + settings.trials))
         venv.close()
         env.close()
     rates = [float(r["success_rate"]) for r in curve]
@@ -138,14 +147,14 @@ def run_pilot(method: str, variant: str, seed: int, settings: table.Settings, ho
     curve_rows = [{"method": method, "horizon": horizon, "variant": variant, "seed": seed,
                    "train_steps": r["train_primitives"], "primitive_equivalent": r["primitive_equivalent"],
                    "success_rate": r["success_rate"]} for r in curve]
-    with table.results_lock(settings):
-        table.replace_rows(settings.results_dir / "pilot_curves.csv", CURVE_COLUMNS, curve_rows,
+    with store.results_lock(settings):
+        store.replace_rows(settings.results_dir / "pilot_curves.csv", CURVE_COLUMNS, curve_rows,
                            lambda r: (r["method"], r.get("horizon") or "20", r["variant"], r["seed"]))
-        table.replace_rows(settings.results_dir / "pilots.csv", RUN_COLUMNS, [row], _run_key)
+        store.replace_rows(settings.results_dir / "pilots.csv", RUN_COLUMNS, [row], _run_key)
     return row
 
 
-def _worker(method: str, variant: str, seed: int, settings: table.Settings, horizon: int) -> str:
+def _worker(method: str, variant: str, seed: int, settings: Settings, horizon: int) -> str:
     log = settings.results_dir / "logs" / f"{method}_{variant}_seed{seed}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as handle, contextlib.redirect_stdout(handle), contextlib.redirect_stderr(handle):
@@ -156,8 +165,8 @@ def _worker(method: str, variant: str, seed: int, settings: table.Settings, hori
 
 
 def report(results: Path = RESULTS) -> str:
-    rows = table.read_csv(results / "pilots.csv")
-    curves = table.read_csv(results / "pilot_curves.csv")
+    rows = store.read_csv(results / "pilots.csv")
+    curves = store.read_csv(results / "pilot_curves.csv")
     lines = ["| method | H | variant | seeds | final success (100 trials) per seed | mean "
              "| curve (mean of seeds, per 2,500) |", "|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, str, str], list[dict[str, str]]] = {}
@@ -178,7 +187,7 @@ def report(results: Path = RESULTS) -> str:
 
 def write_figure(results: Path = RESULTS) -> Path | None:
     """Draw the pilots' learning curves, one panel per method and horizon; returns the path (None: no curves)."""
-    curves = table.read_csv(results / "pilot_curves.csv")
+    curves = store.read_csv(results / "pilot_curves.csv")
     panels: dict[tuple[str, str], dict[str, dict[float, list[float]]]] = {}
     for r in curves:
         variants = panels.setdefault((r["method"], r.get("horizon") or "20"), {})
@@ -201,17 +210,18 @@ def write_figure(results: Path = RESULTS) -> Path | None:
             n = max(len(v) for v in by_x.values())
             line, = ax.plot(xs, means, "-" if variant == "shipped" else "--", label=f"{variant} ({n} seed{'s' * (n > 1)})")
             ax.fill_between(xs, [min(by_x[x]) for x in xs], [max(by_x[x]) for x in xs], color=line.get_color(), alpha=0.15)
-        ax.set_title(f"{table.METHODS[method].label if method in table.METHODS else method}, H = {horizon}")
+        ax.set_title(f"{METHODS[method].label if method in METHODS else method}, H = {horizon}")
         ax.set_xlabel("training primitives (or their robot time)")
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", fontsize=7)
     axes[0][0].set_ylabel("deterministic success on the square (%)")
+    fig.text(0.5, -0.02, f"regenerate: {FIGURE_COMMAND}", ha="center", va="top", fontsize=8, color="0.4")
     path = results / "pilot_curves.png"
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    table._atomic_write_bytes(path, buffer.getvalue())
+    store.atomic_write_bytes(path, buffer.getvalue())
     return path
 
 
@@ -221,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--method", choices=sorted(VARIANTS), default="discrete")
     parser.add_argument("--variants", nargs="+", default=["shipped"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101])
-    parser.add_argument("--horizon", type=int, default=table.TRANSFER_HORIZON)
+    parser.add_argument("--horizon", type=int, default=TRANSFER_HORIZON)
     parser.add_argument("--budget", type=int, default=30_000, help="primitives (robot time for continuous), default 30,000")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--results-dir", type=Path, default=RESULTS, help="default: results/baselines")
@@ -241,11 +251,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [v for v in args.variants if v not in VARIANTS[args.method]]
     if unknown:
         parser.error(f"unknown variant(s) {unknown} of {args.method}; known: {sorted(VARIANTS[args.method])}")
-    reserved = sorted(set(args.seeds) & set(table.SEEDS))
+    reserved = sorted(set(args.seeds) & set(SEEDS))
     if reserved:
         parser.error(f"seeds {reserved} train the paper table; pilots tune on other seeds (e.g. 100 and up)")
-    settings = table.Settings(args.results_dir, args.budget, 100, 2_500, 20, 0, 0)
-    done = {_run_key(r) for r in table.read_csv(args.results_dir / "pilots.csv")}
+    settings = Settings(args.results_dir, args.budget, 100, 2_500, 20, 0, 0)
+    done = {_run_key(r) for r in store.read_csv(args.results_dir / "pilots.csv")}
     todo = [(args.method, v, s) for v in args.variants for s in args.seeds
             if (args.method, str(args.horizon), v, str(s)) not in done]
     print(f"{len(todo)} pilot runs to do ({len(done)} done before)", flush=True)

@@ -1,10 +1,12 @@
-"""How the paper table's committed models fail: each failed trial classified by how it ended (issue 11).
+"""How the paper table's committed models fail: each failed trial classified by how it ended.
 
     python benchmarks/failure_modes.py                                # every H = 20 square model of tsmpdqn and mpdqn
-    python benchmarks/failure_modes.py --models tsmpdqn_H20_seed3 --shape triangle
+    python benchmarks/failure_modes.py --models tsmpdqn_file_schedule_H20_seed3 --shape triangle
+
+(``python -m benchmarks.failure_modes`` from the repository root is the same command.)
 
 Each model from ``results/models/`` runs the table's evaluation (deterministic policy, the same seeded trials
-20000-20099, the same horizon and env pipeline as ``benchmarks/paper_table.py``), and every failed trial is put
+20000-20099, the same horizon and env pipeline as the paper table, ``benchmarks.experiments``), and every failed trial is put
 in one class:
 
 - ``stall``: the last ``--stall-window`` primitives each moved the peg less than ``--stall-travel`` (m or rad):
@@ -28,8 +30,14 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import paper_table as table
+if not __package__:
+    # Run as a file, Python puts benchmarks/ first on the path; the package lives one level up, as under
+    # `python -m benchmarks.failure_modes` from the repository root.
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from benchmarks.experiments import zoo
+from benchmarks.experiments.cells import DEFAULT_RESULTS, EVAL_SEED_BASE, METHODS, SEEDS, SHAPES, Settings
+from benchmarks.experiments.evaluate import play_episodes
 
 
 def classify(model: Any, venv: Any, seeds: Sequence[int], stall_window: int, stall_travel: float) -> dict[str, Any]:
@@ -38,13 +46,13 @@ def classify(model: Any, venv: Any, seeds: Sequence[int], stall_window: int, sta
     distances: list[float] = []
     stall_primitives: collections.Counter[str] = collections.Counter()
     stall_params: list[np.ndarray] = []
-    for steps in table.play_episodes(model, venv, seeds):
+    for steps in play_episodes(model, venv, seeds):
         action, reward, info = steps[-1]
         travels = [float(np.max(np.abs(i.get("travel", 0.0)))) for _, _, i in steps]
         if info.get("is_success"):
             classes["success"] += 1
             continue
-        # reward = 10 ** (3 - d) with d in cm (docs/peg_envs.md); 0 only on an unstable step
+        # reward = 10 ** (3 - d) with d in cm (docs/envs/peg_in_hole.md); 0 only on an unstable step
         distances.append(3 - np.log10(reward) if reward > 0 else float("nan"))
         if info.get("safety_stop"):
             classes["safety"] += 1
@@ -66,30 +74,30 @@ def classify(model: Any, venv: Any, seeds: Sequence[int], stall_window: int, sta
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None,
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    parser.add_argument("--models", nargs="+", default=[f"{m}_H20_seed{s}" for m in ("tsmpdqn", "mpdqn") for s in table.SEEDS],
+    parser.add_argument("--models", nargs="+", default=[f"{m}_H20_seed{s}" for m in ("tsmpdqn", "mpdqn") for s in SEEDS],
                         help="cell names under results/models (default: the H = 20 square models of tsmpdqn and mpdqn)")
-    parser.add_argument("--shape", choices=table.SHAPES, default="square")
+    parser.add_argument("--shape", choices=SHAPES, default="square")
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--stall-window", type=int, default=5, help="primitives (default 5)")
     parser.add_argument("--stall-travel", type=float, default=5e-4, help="m or rad per primitive (default 5e-4)")
-    parser.add_argument("--results-dir", type=Path, default=table.DEFAULT_RESULTS)
+    parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS)
     args = parser.parse_args(argv)
-    table._set_one_thread()
-    settings = table.Settings(args.results_dir, 30_000, args.trials, 2_500, 20, 0, 0)
+    zoo.set_one_thread()
+    settings = Settings(args.results_dir, 30_000, args.trials, 2_500, 20, 0, 0)
     print(f"| model | {args.shape} success | stall | truncated | safety | unstable | median end distance of failures (cm) "
           "| stalled on |")
     print("|---|---|---|---|---|---|---|---|")
     for name in args.models:
         method, horizon = name.split("_H")[0], int(name.split("_H")[1].split("_")[0])
-        spec = table.METHODS[method]
+        spec = METHODS[method]
         path = settings.models_dir / f"{name}.zip"
         if not path.is_file():
             print(f"| {name} | (no model at {path}) | | | | | | |")
             continue
-        setup = table.zoo_setup(spec, horizon, settings)
+        setup = zoo.zoo_setup(spec, horizon, settings)
         model = setup.algo_class.load(path, device="cpu")
-        venv = table.committed_eval_venv(setup, path, spec.env_id(args.shape))
-        seeds = range(table.EVAL_SEED_BASE, table.EVAL_SEED_BASE + args.trials)
+        venv = zoo.committed_eval_venv(setup, path, spec.env_id(args.shape))
+        seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + args.trials)
         out = classify(model, venv, seeds, args.stall_window, args.stall_travel)
         venv.close()
         c = out["classes"]

@@ -32,6 +32,7 @@ train from this tree's hyperparams file (``--hyperparams`` to choose another), s
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import inspect
 import json
 import os
@@ -40,6 +41,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import gymnasium as gym
@@ -54,8 +56,19 @@ import peg_envs.robots.mujoco_robot  # also registers the ids
 import sb3_hybrid
 from sb3_hybrid import TSMPDQN
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from env_throughput import TimedMujoco  # a sibling script
+
+def _load_sibling(name: str) -> ModuleType:
+    """A script beside this one, loaded from its file. Not through sys.path: the code this script times comes from
+    PYTHONPATH or the install (``--against`` runs it against another checkout), and a source tree put first on the
+    path would shadow it."""
+    spec = importlib.util.spec_from_file_location(f"_benchmarks_{name}", Path(__file__).with_name(f"{name}.py"))
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+TimedMujoco = _load_sibling("env_throughput").TimedMujoco
 
 ENV_ID = "PegSquare-v0"
 #: the clock of the env and train splits: wall time, or this thread's CPU time (``--cpu-clock``, which ``--against``

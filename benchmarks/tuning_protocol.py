@@ -4,7 +4,7 @@ Every method gets the same number of Optuna trials (``--n-trials``), the same sa
 number of intermediate evaluations and evaluation episodes per trial, and the same per-trial budget of
 **simulated robot time**: ``--primitives`` primitives for the methods that act in primitives (TS-MP-DQN,
 MP-DQN, the discrete baseline) and, for the velocity baseline, the velocity steps that take the same robot
-time, converted exactly as ``benchmarks/paper_table.py`` converts the table's budget (a primitive counts as
+time, converted exactly as the paper table (``benchmarks.experiments``) converts the table's budget (a primitive counts as
 its measured mean duration, ``PRIMITIVE_DURATION_S`` = 2.55 s, i.e. 8.5 steps of 0.3 s), so that a search's
 trial and a table cell of the same ``--primitives`` give SAC the same steps. Trials train on seed ``--seed``
 (100 and up; seeds 0-4 are the paper-table evaluation seeds, never used to tune). One command runs at a time
@@ -22,6 +22,8 @@ the trials themselves (``seed=None``), so no trial had a seed of its own to keep
     python benchmarks/tuning_protocol.py --n-trials 2 --primitives 2000 --methods tsmpdqn   # one cheap pilot
     python benchmarks/tuning_protocol.py --shipped            # each shipped file through the same trial
     python benchmarks/tuning_protocol.py --report results/baselines/tuning_search.md
+
+(``python -m benchmarks.tuning_protocol`` from the repository root is the same command.)
 
 Each search writes its trials under ``<log-folder>/<algo>/report_<env>_*.csv``. ``--shipped`` trains each
 method's file as it ships under the protocol of one trial (same budget, evaluations, episodes and seed, no
@@ -50,8 +52,13 @@ from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import paper_table as table  # a sibling script, not a package
+if not __package__:
+    # Run as a file, Python puts benchmarks/ first on the path; the package lives one level up, as under
+    # `python -m benchmarks.tuning_protocol` from the repository root.
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from benchmarks.experiments.cells import METHODS as TABLE_METHODS
+from benchmarks.experiments.cells import Settings
 
 #: method of the table -> (RL Zoo algorithm, env id)
 METHODS: dict[str, tuple[str, str]] = {
@@ -66,8 +73,8 @@ EVALUATION_SEEDS = range(5)
 
 def velocity_steps(primitives: int) -> int:
     """Velocity-control steps with the robot time of ``primitives`` primitives: the paper table's conversion."""
-    return table.Settings(results_dir=Path("."), budget=primitives, trials=0, curve_interval=primitives, curve_episodes=0,
-                          ft_actor_steps=0, ft_critic_steps=0).steps(table.METHODS["continuous"], primitives)
+    return Settings(results_dir=Path("."), budget=primitives, trials=0, curve_interval=primitives, curve_episodes=0,
+                    ft_actor_steps=0, ft_critic_steps=0).steps(TABLE_METHODS["continuous"], primitives)
 
 
 def _budgets(args: argparse.Namespace) -> list[tuple[str, str, int]]:

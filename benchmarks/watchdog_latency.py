@@ -8,15 +8,23 @@ watchdog period. Scenarios:
 
 * ``silent``: nothing more;
 * ``not_reading``: a flood of requests whose replies the client never reads (its receive buffer is 4 KiB),
-  so the server's replies back up (before issue 14 this delayed the stop by the 5 s send timeout);
+  so the server's replies back up (a server that blocked on the send would stop only after its 5 s send timeout);
 * ``half_frame``: half a request, then nothing;
 * ``garbage``: malformed frames, one every millisecond;
-* ``reads_only``: ``read_state`` requests, one every millisecond (only ``command_twist`` re-arms the watchdog).
+* ``reads_only``: ``read_state`` requests, one every millisecond (only ``command_twist`` re-arms the watchdog);
+* ``loaded``: the logged-in client sends the most expensive frame the server accepts, back to back (a string of
+  escaped quotes filling ``--max-message-bytes``, then more brackets than the depth limit, so that the depth
+  check scans it all), while strangers send 1 KiB frames of the same shape before login.
 
-    python benchmarks/watchdog_latency.py [--trials 10] [--watchdog 0.25]
+    python benchmarks/watchdog_latency.py [--trials 10] [--watchdog 0.25] [--max-message-bytes 65536]
 
-The stated guarantee (docs/real_robot.md) is a margin of at most 50 ms. Measured on the 2-core development
+The server runs with ``--auth-lockout 0``: every connection comes from 127.0.0.1, and a lockout of that host
+would refuse the next trial's client; the strangers' frames are still decoded and counted.
+
+The stated guarantee (docs/guide/real_robot.md) is a margin of at most 50 ms. Measured on the 2-core development
 machine with other jobs running: median margin 0.2 to 1.3 ms per scenario, worst 10.1 ms over 50 trials.
+With the loaded case, 10 trials each: median 0.2 to 1.8 ms, worst 6.9 ms (loaded: median 1.8 ms, worst
+5.8 ms); with the quadratic depth check of before, one such frame held the event loop for seconds.
 """
 
 from __future__ import annotations
@@ -37,7 +45,9 @@ import numpy as np
 from peg_envs.robots.base import Robot, ToolState
 
 TWIST = [0.001, 0.0, -0.001, 0.0, 0.0, 0.001]
-SCENARIOS = ("silent", "not_reading", "half_frame", "garbage", "reads_only")
+SCENARIOS = ("silent", "not_reading", "half_frame", "garbage", "reads_only", "loaded")
+#: the stated guarantee: the watchdog stops the robot at most this long after its period (s)
+GUARANTEE = 0.050
 
 
 class StampingRobot(Robot):
@@ -119,7 +129,25 @@ def connect(address: tuple[str, int], rcvbuf: int | None = None) -> socket.socke
     raise RuntimeError("the server stayed busy")
 
 
-def trial(address: tuple[str, int], scenario: str, watchdog: float) -> None:
+def worst_frame(size: int) -> bytes:
+    """A frame of ``size`` bytes (header included) that the depth check must scan to its end: an unclosed string
+    of escaped quotes, then more opening brackets than the depth limit allows."""
+    head = b'{"v":1,"id":5,"op":"read_state","token":null,"s":"'
+    tail = b"[" * 40
+    payload = head + b'\\"' * ((size - 4 - len(head) - len(tail)) // 2) + tail
+    return struct.pack("!I", len(payload)) + payload
+
+
+def stranger(address: tuple[str, int]) -> None:
+    """One connection that sends a 1 KiB frame of the worst shape before login, and leaves."""
+    try:
+        with socket.create_connection(address, timeout=1.0) as sock:
+            sock.sendall(worst_frame(1024))
+    except OSError:
+        pass
+
+
+def trial(address: tuple[str, int], scenario: str, watchdog: float, max_message_bytes: int = 65536) -> None:
     sock = connect(address, rcvbuf=4096 if scenario == "not_reading" else None)
     try:
         command = request("command_twist", 1, {"twist": TWIST})
@@ -138,6 +166,12 @@ def trial(address: tuple[str, int], scenario: str, watchdog: float) -> None:
             read_reply(sock)
         if scenario == "half_frame":
             sock.sendall(request("read_state", 2)[:20])
+        elif scenario == "loaded":
+            heavy = worst_frame(max_message_bytes)
+            while time.monotonic() < until:
+                sock.sendall(heavy)
+                read_reply(sock)
+                stranger(address)
         elif scenario in ("garbage", "reads_only"):
             data = struct.pack("!I", 9) + b"not json!" if scenario == "garbage" else request("read_state", 3)
             while time.monotonic() < until:
@@ -154,6 +188,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=10, help="trials per scenario")
     parser.add_argument("--watchdog", type=float, default=0.25, help="the server's watchdog period (s)")
+    parser.add_argument("--max-message-bytes", type=int, default=65536, help="the server's largest request (bytes)")
     args = parser.parse_args()
     here = Path(__file__).resolve().parent
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), str(here.parent), os.environ.get("PYTHONPATH", "")])}
@@ -161,7 +196,8 @@ def main() -> None:
         log = Path(directory) / "latency.log"
         server = subprocess.Popen(
             [sys.executable, "-m", "peg_envs.robots.server", "--robot", "watchdog_latency:make_robot", "--robot-arg",
-             f"log={log}", "--port", "0", "--watchdog", str(args.watchdog)],
+             f"log={log}", "--port", "0", "--watchdog", str(args.watchdog), "--auth-lockout", "0",
+             "--max-message-bytes", str(args.max_message_bytes)],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             text=True,
@@ -176,7 +212,7 @@ def main() -> None:
                 latencies = []
                 for _ in range(args.trials):
                     log.write_text("")
-                    trial((host, int(port)), scenario, args.watchdog)
+                    trial((host, int(port)), scenario, args.watchdog, args.max_message_bytes)
                     time.sleep(0.05)
                     values = [float(text) for text in log.read_text().split()]
                     latencies.append(values[0] if values else float("inf"))
@@ -191,7 +227,8 @@ def main() -> None:
         worst = max(worst, float(margin.max()))
         print(f"{scenario:>12}: margin median {np.median(margin):6.1f} ms   p95 {np.percentile(margin, 95):6.1f} ms"
               f"   max {margin.max():6.1f} ms")
-    print(f"worst margin {worst:.1f} ms over all scenarios")
+    verdict = "holds" if worst <= GUARANTEE * 1e3 else "MISSED"
+    print(f"worst margin {worst:.1f} ms over all scenarios, against the guarantee of {GUARANTEE * 1e3:.0f} ms: {verdict}")
 
 
 if __name__ == "__main__":

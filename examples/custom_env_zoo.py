@@ -10,7 +10,7 @@ it with ``--gym-packages custom_env`` and reads the hyperparameters, the paramet
         -f logs -n 200 --no-render
 
 ``tsmpdqn`` is a valid ``--algo`` because installing sb3-hybrid registers its algorithms with RL Zoo (see
-docs/zoo.md). Each runs in a subprocess, as on a command line.
+docs/guide/rl_zoo.md). Each runs in a subprocess, as on a command line.
 
 Usage::
 

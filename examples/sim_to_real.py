@@ -1,7 +1,7 @@
 """Sim to real: run a model trained in simulation on ``PegReal-v0``, against ``peg-robot-server`` serving the
 MuJoCo digital twin, with the server's safety limits on.
 
-The route is the one a physical arm takes (docs/real_robot.md)::
+The route is the one a physical arm takes (docs/guide/real_robot.md)::
 
     policy -> PegReal-v0 -> PrimitiveController -> RemoteRobot ==TCP==> peg-robot-server -> SafetyRobot -> twin
 

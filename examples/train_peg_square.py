@@ -6,13 +6,12 @@ H = 20 primitives per episode. Evaluation is deterministic, on seeds the trainin
 
 Usage::
 
-    python examples/train_peg_square.py                 # 30,000 primitives: a few minutes on one core
+    python examples/train_peg_square.py                 # 30,000 primitives
     python examples/train_peg_square.py --quick         # 300 primitives and 3 evaluation episodes (seconds)
     python examples/train_peg_square.py --primitives 200000 --save tsmpdqn_peg_square   # the yml's full budget
 
-``benchmarks/train_speed.py`` (the same setup, 30,000 primitives, seed 0, one thread) took 201-252 s on the
-development machine and reached 88% deterministic success on 100 episodes (measured before the truncation was
-made terminal for the learner).
+``python benchmarks/train_speed.py --seed 0`` times the same setup (30,000 primitives, one thread) and prints its
+deterministic success on 100 evaluation episodes.
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ def main() -> None:
 
     env = gym.make(ENV_ID, max_primitives=20)
     # The truncation after 20 primitives ends the episode for the learner too, as the env's reward to go on success
-    # assumes (docs/peg_envs.md, "Reward to go"); hyperparams/tsmpdqn.yml sets the same.
+    # assumes (docs/envs/peg_in_hole.md, "Reward to go"); hyperparams/tsmpdqn.yml sets the same.
     model = TSMPDQN("MlpPolicy", env, seed=args.seed, replay_buffer_kwargs=dict(handle_timeout_termination=False))
     start = time.perf_counter()
     model.learn(args.primitives, progress_bar=True)

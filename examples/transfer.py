@@ -9,8 +9,7 @@ The full route of the paper's section "Transfer to Different Peg Shapes" (Zhang 
 
 Usage::
 
-    python examples/transfer.py            # 30k primitives on the square, 2k + 8k per target (not timed here;
-                                           # the README's 30k-primitive runs took about 11 minutes each)
+    python examples/transfer.py            # 30k primitives on the square, 2k + 8k per target
     python examples/transfer.py --quick    # a tiny budget that only shows the route works (seconds)
 
 The same from RL Zoo's command line::
@@ -75,7 +74,7 @@ def main() -> None:
     if args.quick:
         args.train_steps, args.actor_steps, args.critic_steps, args.episodes, args.max_primitives = 48, 24, 16, 2, 4
         kwargs = {"learning_starts": 8, "batch_size": 8, "policy_kwargs": {"net_arch": [32, 32]}}
-    th.set_num_threads(1)  # small networks: more threads only contend for the cores (see docs/zoo.md)
+    th.set_num_threads(1)  # small networks: more threads only contend for the cores (see docs/guide/rl_zoo.md)
 
     with tempfile.TemporaryDirectory() as scratch:
         out = args.out or Path(scratch)

@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of SB3's DQN on the discrete-primitive baseline (peg_envs.wrappers.DiscretePrimitives,
-# 52 primitives; see docs/peg_envs.md, "Baselines").
+# 52 primitives; see docs/envs/baselines.md).
 # The paper's values: two ReLU layers of 128, batch size 128, replay memory 10,000, gamma 0.95. Where the paper
 # is silent, the values match hyperparams/tsmpdqn.yml and TSMPDQN's defaults, so the two differ in the action
 # interface only: Q-network learning rate 1e-3, 128 random primitives before learning, one gradient step per
@@ -28,7 +28,7 @@ PegSquareDiscrete-v0: &peg-discrete
   # logs info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success
   # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  # The truncation after max_primitives ends the episode: the reward to go on success (docs/peg_envs.md) pays what
+  # The truncation after max_primitives ends the episode: the reward to go on success (docs/envs/peg_in_hole.md) pays what
   # staying at the goal until then would earn, which is only right if nothing is earned after it. SB3's buffers
   # bootstrap through a truncation by default, and then hovering 3 mm short of the goal is worth about
   # 500 / (1 - 0.95) = 1e4, more than a success at H = 10 (TS-MP-DQN's H = 10 runs learned to stall: 0-11%

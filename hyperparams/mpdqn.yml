@@ -5,7 +5,7 @@
 # n_timesteps counts primitives. The paper does not give its training budget: 200k primitives are about
 # 10,000 episodes of 20 primitives.
 # PegReal-v0 needs the robot's address: add --env-kwargs robot:"'host:port'" token:"'...'" (see
-# docs/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
+# docs/guide/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
 
 PegSquare-v0: &peg
   n_timesteps: !!float 2e5
@@ -22,7 +22,7 @@ PegSquare-v0: &peg
     max_primitives: 20
   # info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success (a string: Monitor needs a tuple)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  # The truncation after max_primitives ends the episode: the reward to go on success (docs/peg_envs.md) pays what
+  # The truncation after max_primitives ends the episode: the reward to go on success (docs/envs/peg_in_hole.md) pays what
   # staying at the goal until then would earn, which is only right if nothing is earned after it. SB3's buffers
   # bootstrap through a truncation by default, and then hovering 3 mm short of the goal is worth about
   # 500 / (1 - 0.95) = 1e4, more than a success at H = 10 (TS-MP-DQN's H = 10 runs learned to stall: 0-11%

@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of SB3's SAC on the continuous velocity-control baseline (peg_envs.velocity.PegVelocityEnv:
-# a twist held 0.3 s per step, here (vx, vy, vz, wz): rotation_axes below; see docs/peg_envs.md, "Baselines").
+# a twist held 0.3 s per step, here (vx, vy, vz, wz): rotation_axes below; see docs/envs/baselines.md).
 # The paper's values: two ReLU layers of 128 (actor and critics), batch size 128, replay memory 10,000,
 # gamma 0.95. Elsewhere SB3's SAC defaults (learning rate 3e-4, tau 0.005, automatic entropy coefficient,
 # one gradient step per step), with 1,000 random steps (3 episodes) before learning.
@@ -27,7 +27,7 @@ PegSquareVelocity-v0: &peg-velocity
     # One success pays the discounted value of staying at the goal (1000 x at most 1 / (1 - 0.95) = 2e4) instead of
     # the goal reward once per step left (up to 3e5 on a 334-step episode, against a few per step elsewhere); the
     # exploratory runs that lacked this and the scaling below flew out of the workspace after their first success
-    # (docs/peg_envs.md, "Baselines").
+    # (docs/envs/baselines.md).
     reward_to_go_discount: 0.95
   # The reward is about 1e-3 wherever random twists go (the peg starts 6 cm from the goal, a step moves at most
   # 1.5 mm): potential-based shaping pays 1 per cm of progress towards the nominal goal (gamma 1: progress only,
@@ -42,7 +42,7 @@ PegSquareVelocity-v0: &peg-velocity
         gamma: 1.0
   # a string: RL Zoo evals it, and Monitor needs a tuple (a YAML list fails)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  # The truncation after max_primitives ends the episode: the reward to go on success (docs/peg_envs.md) pays what
+  # The truncation after max_primitives ends the episode: the reward to go on success (docs/envs/peg_in_hole.md) pays what
   # staying at the goal until then would earn, which is only right if nothing is earned after it. SB3's buffers
   # bootstrap through a truncation by default, and then hovering 3 mm short of the goal is worth about
   # 500 / (1 - 0.95) = 1e4, more than a success at H = 10 (TS-MP-DQN's H = 10 runs learned to stall: 0-11%

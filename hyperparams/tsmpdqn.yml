@@ -4,9 +4,9 @@
 # decaying linearly to 0 over 10,000 trajectories, noise clip c = e^-2 (the default).
 # The paper's horizon H (10 or 20 primitives per episode) is the env's max_primitives; 20 here.
 # n_timesteps counts primitives. The paper does not give its training budget: 200k primitives are about
-# 10,000 episodes of 20 primitives, the span of the sigma decay.
+# 10,000 episodes of 20 primitives.
 # PegReal-v0 needs the robot's address: add --env-kwargs robot:"'host:port'" token:"'...'" (see
-# docs/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
+# docs/guide/real_robot.md); a command-line --env-kwargs replaces the env_kwargs below.
 
 PegSquare-v0: &peg
   n_timesteps: !!float 2e5
@@ -16,7 +16,12 @@ PegSquare-v0: &peg
   gamma: 0.95
   policy_noise_initial: 0.2
   policy_noise_final: 0.0
-  policy_noise_decay_episodes: 10000
+  # sigma decays over policy_noise_decay_fraction x n_timesteps / H episodes (episodes-equivalent of the budget,
+  # H = max_primitives): 10,000 episodes at 200k primitives and H = 20, the paper's 10,000 trajectories, and 1,500
+  # with -n 30000, so that sigma reaches 0 within any budget. An absolute policy_noise_decay_episodes replaces it:
+  # with -params policy_noise_decay_episodes:10000 and -n 30000 sigma still is about 0.15 at the end, and
+  # TS-MP-DQN stalls on zero-force insertions (docs/guide/benchmarks.md, the ablation tsmpdqn_file_schedule).
+  policy_noise_decay_fraction: 1.0
   # Transfer (the paper's second strategy, sb3_hybrid.fine_tune): with -i <a model trained on another peg>.zip, the
   # first fine_tune_actor_steps primitives of n_timesteps retrain a fresh actor against the loaded Q-networks, frozen,
   # and the rest trains both, e.g. -i logs/tsmpdqn/PegSquare-v0_1/PegSquare-v0.zip -n 20000 -params
@@ -26,7 +31,7 @@ PegSquare-v0: &peg
     max_primitives: 20
   # info["is_success"] in monitor.csv, for rl_zoo3 plot_train -y success (a string: Monitor needs a tuple)
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  # The truncation after max_primitives ends the episode: the reward to go on success (docs/peg_envs.md) pays what
+  # The truncation after max_primitives ends the episode: the reward to go on success (docs/envs/peg_in_hole.md) pays what
   # staying at the goal until then would earn, which is only right if nothing is earned after it. SB3's buffers
   # bootstrap through a truncation by default, and then hovering 3 mm short of the goal is worth about
   # 500 / (1 - 0.95) = 1e4, more than a success at H = 10 (TS-MP-DQN's H = 10 runs learned to stall: 0-11%

@@ -36,7 +36,7 @@ VELOCITY_ENV_IDS = tuple(f"Peg{name}Velocity-v0" for name in _TASKS)
 def __getattr__(name: str) -> Any:
     """``__version__``: the version of the distribution ``sb3-hybrid`` that ships this package (as
     ``sb3_hybrid.__version__``; pyproject.toml is the one place it is written). Read on first access, so that
-    importing this package does not import :mod:`importlib.metadata` (about 15 ms)."""
+    importing this package does not import :mod:`importlib.metadata`, which is slow to import."""
     if name == "__version__":
         from importlib.metadata import PackageNotFoundError, version
 

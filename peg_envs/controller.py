@@ -25,32 +25,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from peg_envs.config import TaskConfig
 from peg_envs.primitives import Primitive
 from peg_envs.robots.base import Robot, RobotFault, ToolState
-from peg_envs.rotations import quat_angle, quat_conj, quat_mul
+from peg_envs.robots.limits import NON_FINITE, Limits, non_finite_fields, within_limits
+from peg_envs.rotations import quat_angle, quat_conj, quat_mul, quat_mul_floats
 
 #: default external force (N) and torque (N m) that stop any primitive, far above the 5 N f_lim bound
-SAFETY_FORCE = 30.0
-SAFETY_TORQUE = 3.0
+SAFETY_FORCE = TaskConfig.safety_force
+SAFETY_TORQUE = TaskConfig.safety_torque
 #: default largest tilt of the tool from vertical (rad)
-MAX_TILT = math.radians(20.0)
-#: how the detail of a ``"fault"`` exit on a NaN or infinite reading from the robot begins
-NON_FINITE = "non-finite reading from the robot"
-# Workspace.limits of no workspace: every finite pose is inside
-_NO_LIMITS = (-math.inf, -math.inf, -math.inf, math.inf, math.inf, math.inf, -math.inf)
-_STATE_FIELDS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
-
-
-def non_finite_fields(state: ToolState) -> list[str]:
-    """Names of the fields of ``state`` holding NaN or infinity (a broken sensor or driver); empty if none."""
-    if math.isfinite(sum(state.floats())):  # NaN and infinities survive a sum (a sum's overflow takes the slow path)
-        return []
-    bad = [name for name in _STATE_FIELDS if not np.all(np.isfinite(getattr(state, name)))]
-    return [*bad, "time"] if not math.isfinite(state.time) else bad
+MAX_TILT = TaskConfig.max_tilt
+__all__ = ["MAX_TILT", "NON_FINITE", "SAFETY_FORCE", "SAFETY_TORQUE", "PrimitiveController", "PrimitiveResult",
+           "Workspace", "non_finite_fields"]
 
 
 @dataclass(frozen=True)
@@ -65,27 +56,16 @@ class Workspace:
     low: np.ndarray
     high: np.ndarray
     max_tilt: float = MAX_TILT
-    _bounds: tuple[float, ...] = field(init=False, repr=False, compare=False)
-    _min_cos_tilt: float = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        # plain floats: the check runs every control period and numpy's per-call overhead dominates it
-        object.__setattr__(self, "_bounds", tuple(float(v) for v in (*self.low, *self.high)))
-        object.__setattr__(self, "_min_cos_tilt", math.cos(self.max_tilt))
-
-    def limits(self) -> tuple[float, ...]:
-        """The box's corners and the cosine of the largest tilt as 7 plain floats, (x0, y0, z0, x1, y1, z1, cos): the
-        controller tests them every control period, inlined, where numpy's per-call overhead would dominate."""
-        return (*self._bounds, self._min_cos_tilt)
 
     def violation(self, state: ToolState) -> str | None:
+        """Why ``state`` is outside the workspace, or ``None``."""
         x, y, z = state.position.tolist()
-        x0, y0, z0, x1, y1, z1 = self._bounds
+        (x0, y0, z0), (x1, y1, z1) = np.asarray(self.low, dtype=float).tolist(), np.asarray(self.high, dtype=float).tolist()
         if not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1):
             return f"tool left the workspace at {np.round(state.position * 1e3, 1)} mm"
         _, qx, qy, _ = state.quaternion.tolist()
         # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
-        if not 1.0 - 2.0 * (qx * qx + qy * qy) >= self._min_cos_tilt:  # "not >=": a NaN tilt is a violation too
+        if not 1.0 - 2.0 * (qx * qx + qy * qy) >= math.cos(self.max_tilt):  # "not >=": a NaN tilt is a violation too
             return "tool tilted beyond the workspace limit"
         return None
 
@@ -182,11 +162,9 @@ class PrimitiveController:
         done_at = travel_limit * (1.0 - self.travel_tolerance)
         p0, q0_inv, t0 = start.position, quat_conj(start.quaternion), start.time
         x0, y0, z0 = p0.tolist()
-        aw, ax, ay, az = q0_inv.tolist()
+        q0_inv_floats = tuple(q0_inv.tolist())
         timeout = primitive.timeout
-        max_force2, max_torque2 = self.safety_force**2, self.safety_torque**2
-        # the workspace test inlined below (a call per period costs more than its comparisons)
-        bx0, by0, bz0, bx1, by1, bz1, min_cos_tilt = _NO_LIMITS if self.workspace is None else self.workspace.limits()
+        limits = self.limits()
         command, state_of = _period_stepper(robot, start)
         cruise = tuple(twist.tolist())
         t_x, t_y, t_z, t_rx, t_ry, t_rz = cruise
@@ -201,31 +179,17 @@ class PrimitiveController:
                     f = max(remaining / approach, 0.0)
                     values = command((t_x * f, t_y * f, t_z * f, t_rx * f, t_ry * f, t_rz * f))
                 steps += 1
-                # The safety checks of safety_violation, on plain floats: this runs every control period.
-                px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, time = values
-                # NaN and infinities survive the sum, and fail every comparison: both end up in the slow path.
-                # cos(tilt) is the z component of the rotated tool axis: 1 - 2 (x^2 + y^2)
-                if not (
-                    fx * fx + fy * fy + fz * fz <= max_force2
-                    and tx * tx + ty * ty + tz * tz <= max_torque2
-                    and math.isfinite(time + px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
-                    and bx0 <= px <= bx1 and by0 <= py <= by1 and bz0 <= pz <= bz1
-                    and 1.0 - 2.0 * (qx * qx + qy * qy) >= min_cos_tilt
-                ):
+                if not within_limits(values, limits):
                     state = state_of(values)
                     detail = self.safety_violation(state)  # says what broke
                     reason = "fault" if detail.startswith(NON_FINITE) else "safety"
                     break
+                px, py, pz, qw, qx, qy, qz, _, _, _, _, _, _, fx, fy, fz, tx, ty, tz, time = values
                 if rotation:
                     if abs(ux * tx + uy * ty + uz * tz) > limit:
                         reason = "force"
                         break
-                    # the angle of conj(q0) * q, in floats (the same as quat_angle(quat_mul(q0_inv, q)))
-                    rw = aw * qw - ax * qx - ay * qy - az * qz
-                    rx = aw * qx + ax * qw + ay * qz - az * qy
-                    ry = aw * qy - ax * qz + ay * qw + az * qx
-                    rz = aw * qz + ax * qy - ay * qx + az * qw
-                    travel = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
+                    travel = quat_angle(quat_mul_floats(q0_inv_floats, (qw, qx, qy, qz)))
                 else:
                     if abs(ux * fx + uy * fy + uz * fz) > limit:
                         reason = "force"
@@ -261,12 +225,13 @@ class PrimitiveController:
         twist = np.asarray(twist, dtype=np.float64)
         start = state = robot.read_state()
         steps, reason, detail = 0, "held", ""
+        limits = self.limits()
         try:
             for _ in range(periods):
                 state = robot.command_twist(twist)
                 steps += 1
-                detail = self.safety_violation(state)
-                if detail:
+                if not within_limits(state.floats(), limits):
+                    detail = self.safety_violation(state)
                     reason = "fault" if detail.startswith(NON_FINITE) else "safety"
                     state = robot.stop()
                     break
@@ -275,19 +240,25 @@ class PrimitiveController:
         d = state.position - start.position
         return PrimitiveResult(reason, math.sqrt(d @ d), state.time - start.time, steps, state, detail)
 
+    def limits(self) -> tuple[float, ...]:
+        """The safety limits (wrench, workspace, tilt) as :func:`~peg_envs.robots.limits.within_limits` reads them."""
+        ws = self.workspace
+        if ws is None:
+            return Limits(self.safety_force, self.safety_torque).floats()
+        return Limits(self.safety_force, self.safety_torque, ws.low, ws.high, ws.max_tilt).floats()
+
     def safety_violation(self, state: ToolState) -> str:
         """Why ``state`` breaks the safety limits (wrench, workspace), or ``""`` if it does not."""
-        values = state.floats()  # one call: this runs every period of a hold
+        values = state.floats()
+        if within_limits(values, self.limits()):
+            return ""
         fx, fy, fz, tx, ty, tz = values[13:19]
         f2, t2 = fx * fx + fy * fy + fz * fz, tx * tx + ty * ty + tz * tz
-        # "not <=" rather than ">": a NaN compares false both ways and must not read as a wrench within limits
         if not (f2 <= self.safety_force**2 and t2 <= self.safety_torque**2):
             if not math.isfinite(f2 + t2):
                 return f"{NON_FINITE}: wrench {state.wrench.tolist()}"
             return f"external wrench {np.round(state.wrench, 2)} beyond the safety limits"
-        # one isfinite on a sum covers the rest of the state: NaN and infinities survive addition
-        if not math.isfinite(values[19] + sum(values[:13])):
-            return f"{NON_FINITE}: {non_finite_fields(state)}"
-        if self.workspace is not None:
-            return self.workspace.violation(state) or ""
-        return ""
+        bad = non_finite_fields(state)
+        if bad:
+            return f"{NON_FINITE}: {bad}"
+        return (self.workspace.violation(state) if self.workspace is not None else None) or "beyond the safety limits"

@@ -23,14 +23,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from peg_envs.checks import check_number, check_vector
+from peg_envs.config import EpisodeConfig, PrimitiveConfig
 from peg_envs.controller import PrimitiveController, PrimitiveResult
-from peg_envs.primitives import PrimitiveConfig
 from peg_envs.robots.base import Robot, ToolState
 from peg_envs.task import EpisodeStart, HolePose, PegTask, StepOutcome
 
 #: default primitives per episode before truncation (the paper's H is 10 or 20)
-MAX_PRIMITIVES = 20
+MAX_PRIMITIVES = EpisodeConfig.max_primitives
 
 
 class PegEnvBase(gym.Env):
@@ -44,10 +43,8 @@ class PegEnvBase(gym.Env):
         before a connection is opened or a model compiled
     :param task: the task constants (:class:`~peg_envs.task.PegTask`)
     :param primitive_config: the primitive constants (:class:`~peg_envs.primitives.PrimitiveConfig`)
-    :param hole_position: nominal position of the hole's top-surface centre in the robot base frame (m)
-    :param hole_yaw: nominal yaw of the hole about the vertical (rad)
-    :param max_primitives: primitives per episode before truncation (steps, unless a subclass sets
-        :attr:`max_steps` otherwise)
+    :param episode: the nominal hole pose and the primitives per episode before truncation (steps, unless a
+        subclass sets :attr:`max_steps` otherwise)
     """
 
     #: Box entries owned by each discrete action, in order (the hybrid layout sb3_hybrid reads); ``None``: the
@@ -62,18 +59,12 @@ class PegEnvBase(gym.Env):
         *,
         task: PegTask,
         primitive_config: PrimitiveConfig,
-        hole_position: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        hole_yaw: float = 0.0,
-        max_primitives: int = MAX_PRIMITIVES,
+        episode: EpisodeConfig,
     ) -> None:
-        if max_primitives < 1:
-            raise ValueError(f"max_primitives must be at least 1, got {max_primitives}")
-        check_vector("hole_position", hole_position, 3)
-        check_number("hole_yaw", hole_yaw)
-        self.nominal_hole = HolePose(np.asarray(hole_position, dtype=np.float64), float(hole_yaw))
-        self.max_primitives = max_primitives
+        self.nominal_hole = HolePose(np.asarray(episode.hole_position, dtype=np.float64), float(episode.hole_yaw))
+        self.max_primitives = episode.max_primitives
         #: steps before truncation
-        self.max_steps = max_primitives
+        self.max_steps = episode.max_primitives
         self.task = task
         self.primitive_config = primitive_config
         self.robot = make_robot()

@@ -10,19 +10,28 @@ import gymnasium as gym
 import numpy as np
 
 from peg_envs.actions import PrimitiveActions
-from peg_envs.checks import check_number
+from peg_envs.config import (
+    SIM_SETTINGS,
+    EpisodeConfig,
+    PrimitiveConfig,
+    RenderConfig,
+    SceneConfig,
+    TaskConfig,
+    document_settings,
+    fill_marker,
+    read_settings,
+)
 from peg_envs.controller import PrimitiveResult
-from peg_envs.env_base import MAX_PRIMITIVES, PegEnvBase
-from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, ROUND_CLEARANCE, ROUND_HOLE_SIZE, PegShape, resolve_shape
-from peg_envs.primitives import PrimitiveConfig
+from peg_envs.env_base import PegEnvBase
+from peg_envs.geometry import ROUND_CLEARANCE, ROUND_HOLE_SIZE, PegShape, resolve_shape
 from peg_envs.robots.base import Robot, ToolState
 from peg_envs.robots.mujoco_robot import CONTROL_PERIOD, MujocoRobot, make_sim_robot
-from peg_envs.task import EpisodeStart, PegTask, StepOutcome
+from peg_envs.task import EpisodeStart, PegTask, StepOutcome, observation_table
 
 __all__ = ["RENDER_EVERY", "ROUND_CLEARANCE", "ROUND_HOLE_SIZE", "PegInHoleEnv", "PegSimEnv"]
 
 #: default ``render_every`` (control periods per frame)
-RENDER_EVERY = 5
+RENDER_EVERY = RenderConfig.render_every
 
 
 class PegSimEnv(PegEnvBase):
@@ -31,8 +40,8 @@ class PegSimEnv(PegEnvBase):
     reset, and rendering. An action interface of :mod:`peg_envs.actions` completes it: :class:`PegInHoleEnv`
     (primitives) and :class:`~peg_envs.velocity.PegVelocityEnv` (velocity control).
 
-    The keywords are those of :class:`PegInHoleEnv` (listed there with units and defaults); each default is the
-    field of :class:`~peg_envs.task.PegTask` or :class:`~peg_envs.primitives.PrimitiveConfig` it sets.
+    Its keywords are the settings of :data:`peg_envs.config.SIM_SETTINGS`, listed with units and defaults under
+    **Arguments** in :class:`PegInHoleEnv`.
     """
 
     metadata = {
@@ -45,81 +54,34 @@ class PegSimEnv(PegEnvBase):
     #: action interface)
     _frames_per_primitive: bool
 
-    def __init__(
-        self,
-        shape: str | PegShape = "square",
-        *,
-        hole_size: float | None = None,
-        clearance: float | None = None,
-        max_primitives: int = MAX_PRIMITIVES,
-        hole_position: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        hole_yaw: float = 0.0,
-        hole_depth: float = HOLE_DEPTH,
-        peg_length: float = PEG_LENGTH,
-        hole_noise_std: tuple[float, float, float] = PegTask.hole_noise_std,
-        start_height: float = PegTask.start_height,
-        start_xy_range: float = PegTask.start_xy_range,
-        start_yaw_range: float = PegTask.start_yaw_range,
-        success_tolerance: float = PegTask.success_tolerance,
-        success_radius: float = PegTask.success_radius,
-        success_reward_to_go: bool = PegTask.success_reward_to_go,
-        reward_to_go_discount: float = PegTask.reward_to_go_discount,
-        v_max: float = PrimitiveConfig.v_max,
-        w_max: float = PrimitiveConfig.w_max,
-        translation_limit: float = PrimitiveConfig.translation_limit,
-        rotation_limit: float = PrimitiveConfig.rotation_limit,
-        primitive_timeout: float = PrimitiveConfig.timeout,
-        rotation_lever_arm: float = PrimitiveConfig.rotation_lever_arm,
-        safety_force: float = PegTask.safety_force,
-        safety_torque: float = PegTask.safety_torque,
-        workspace_half_width: float = PegTask.workspace_half_width,
-        max_tilt: float = PegTask.max_tilt,
-        robot_kwargs: dict[str, Any] | None = None,
-        render_mode: str | None = None,
-        render_every: int = RENDER_EVERY,
-        frame_per_step: bool = False,
-        width: int = 320,
-        height: int = 240,
-    ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if isinstance(render_every, bool) or not isinstance(render_every, int) or render_every < 1:
-            raise ValueError(f"render_every must be a whole number of control periods >= 1, got {render_every!r}")
-        if frame_per_step and render_mode != "rgb_array":
-            raise ValueError(f"frame_per_step needs render_mode='rgb_array', got {render_mode!r}")
-        if frame_per_step and not self._frames_per_primitive:
+    def __init__(self, shape: str | PegShape = SceneConfig.shape, **settings: Any) -> None:
+        given = read_settings(SIM_SETTINGS, {"shape": shape, **settings}, type(self).__name__)
+        scene = SceneConfig(**given.get(SceneConfig, {}))
+        render = RenderConfig(**given.get(RenderConfig, {}))
+        if render.frame_per_step and render.render_mode != "rgb_array":
+            raise ValueError(f"frame_per_step needs render_mode='rgb_array', got {render.render_mode!r}")
+        if render.frame_per_step and not self._frames_per_primitive:
             raise ValueError(f"frame_per_step is not supported by {type(self).__name__}, whose steps are not primitives "
                              "(render_every = its control_periods gives one frame per step)")
-        # The keywords named differently in the objects they set are checked here, under their own names.
-        for name, value in (("hole_depth", hole_depth), ("peg_length", peg_length), ("primitive_timeout", primitive_timeout)):
-            check_number(name, value, low=0.0, low_open=True)
-        noise_x, noise_y, noise_yaw = (float(v) for v in hole_noise_std)
-        task = PegTask(
-            hole_noise_std=(noise_x, noise_y, noise_yaw), start_height=start_height, start_xy_range=start_xy_range,
-            start_yaw_range=start_yaw_range, goal_depth=hole_depth, success_tolerance=success_tolerance,
-            success_radius=success_radius,
-            success_reward_to_go=success_reward_to_go, reward_to_go_discount=reward_to_go_discount,
-            workspace_half_width=workspace_half_width, max_tilt=max_tilt,
-            safety_force=safety_force, safety_torque=safety_torque,
-        )
-        primitive_config = PrimitiveConfig(
-            v_max=v_max, w_max=w_max, translation_limit=translation_limit, rotation_limit=rotation_limit,
-            timeout=primitive_timeout, rotation_lever_arm=rotation_lever_arm,
-        )
-        self.peg_shape = resolve_shape(shape, hole_size, clearance)
+        task_settings = given.get(TaskConfig, {})
+        if "hole_noise_std" in task_settings:
+            task_settings["hole_noise_std"] = tuple(float(v) for v in task_settings["hole_noise_std"])
+        task = PegTask(goal_depth=scene.hole_depth, **task_settings)
+        primitive_config = PrimitiveConfig(**given.get(PrimitiveConfig, {}))
+        self.peg_shape = resolve_shape(scene.shape, scene.hole_size, scene.clearance)
         super().__init__(
-            lambda: make_sim_robot(self.peg_shape, hole_depth=hole_depth, peg_length=peg_length, **(robot_kwargs or {})),
-            task=task, primitive_config=primitive_config, hole_position=hole_position, hole_yaw=hole_yaw,
-            max_primitives=max_primitives,
+            lambda: make_sim_robot(self.peg_shape, hole_depth=scene.hole_depth, peg_length=scene.peg_length,
+                                   **(scene.robot_kwargs or {})),
+            task=task, primitive_config=primitive_config, episode=EpisodeConfig(**given.get(EpisodeConfig, {})),
         )
-        self.render_mode = render_mode
-        self.width, self.height = width, height
-        self.render_every = render_every
-        self.frame_per_step = frame_per_step
+        self.render_mode = render.render_mode
+        self.width, self.height = render.width, render.height
+        self.render_every = render.render_every
+        self.frame_per_step = render.frame_per_step
         # an instance attribute: the frame rate follows this env's render_every and control period
-        self.metadata = {**self.metadata, "render_fps": 1.0 / (render_every * self.robot.control_period)}
+        self.metadata = {**self.metadata, "render_fps": 1.0 / (self.render_every * self.robot.control_period)}
         # frames are taken during primitives only when a render mode uses them; the tap passes every call on
-        self._tapped = render_mode in ("rgb_array_list", "human") or frame_per_step
+        self._tapped = self.render_mode in ("rgb_array_list", "human") or self.frame_per_step
         if self._tapped:
             self.controller.robot = _FrameTap(self.robot, self._take_due_frames)
         self.true_hole = self.nominal_hole
@@ -204,7 +166,7 @@ class PegSimEnv(PegEnvBase):
 
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.robot.model, self.height, self.width)
-        self._renderer.update_scene(self.robot.data, camera="side")
+        self._renderer.update_scene(self.robot.data, camera=self.robot.scene.camera)
         return self._renderer.render()
 
     def _sync_viewer(self) -> None:
@@ -249,56 +211,64 @@ class PegSimEnv(PegEnvBase):
 
 
 class PegInHoleEnv(PrimitiveActions, PegSimEnv):
-    """## Description
+    """Peg-in-hole insertion with the paper's three insertion primitives (ids ``Peg<Task>-v0``).
 
-    Insert a peg into a hole whose pose is known only up to noise, with the paper's insertion primitives (Zhang et
-    al., ICRA 2022). A peg hangs from a simulated robot (:class:`~peg_envs.robots.mujoco_robot.MujocoRobot`: a
-    Cartesian impedance and a wrist F/T sensor). Each ``step`` runs one primitive to its exit through
-    :class:`~peg_envs.controller.PrimitiveController`, the same code that drives a real robot
-    (:class:`~peg_envs.real.PegRealEnv`).
+    .. rubric:: Description
 
-    ## Action Space
+    Insert a peg into a hole whose pose is known only up to noise, with the insertion primitives of Zhang et al.
+    (ICRA 2022). The peg hangs from a simulated robot (:class:`~peg_envs.robots.mujoco_robot.MujocoRobot`: a
+    Cartesian impedance and a wrist F/T sensor) in a scene of :mod:`peg_envs.scenes`. Each ``step`` runs one
+    primitive to its exit through :class:`~peg_envs.controller.PrimitiveController`, the same code that drives a
+    real robot (:class:`~peg_envs.real.PegRealEnv`). Tasks: ``PegSquare-v0``, ``PegTriangle-v0``,
+    ``PegPentagon-v0``, ``PegSquareTight-v0`` (0.4 mm clearance) and ``PegRound-v0``.
+
+    .. rubric:: Action Space
 
     ``Tuple(Discrete(3), Box(9))``: ``(k, x)`` with ``k`` = 0 translation, 1 rotation, 2 insertion, and ``x``
     (float32, shape (9,)) the parameters of *all* three primitives concatenated; the env reads only the slice of
     ``k``. :attr:`action_parameter_sizes` = (4, 4, 1) declares the layout.
 
-    ======  ===========  =========================================================  ==========================
-    x       primitive    meaning                                                    bounds
-    ======  ===========  =========================================================  ==========================
-    0:3     translation  velocity (vx, vy, vz) in units of ``v_max`` (0.5 cm/s)     [-1, 1], norm capped at 1
-    3       translation  f_lim (N)                                                  [0, 5]
-    4:7     rotation     angular velocity (roll, pitch, yaw) in units of ``w_max``  [-1, 1], norm capped at 1
-    7       rotation     f_lim (N), on the torque about the axis over 25 mm         [0, 5]
-    8       insertion    f_lim (N); velocity (0, 0, -v_max)                         [0, 5]
-    ======  ===========  =========================================================  ==========================
+    ======  ===========  ==========================================================  ==========================
+    x       primitive    meaning                                                     bounds
+    ======  ===========  ==========================================================  ==========================
+    0:3     translation  velocity (vx, vy, vz) in units of ``v_max``                 [-1, 1], norm capped at 1
+    3       translation  f_lim (N)                                                   [0, 5]
+    4:7     rotation     angular velocity (roll, pitch, yaw) in units of ``w_max``   [-1, 1], norm capped at 1
+    7       rotation     f_lim (N), on the torque about the axis over the lever arm  [0, 5]
+    8       insertion    f_lim (N); velocity (0, 0, -``v_max``)                      [0, 5]
+    ======  ===========  ==========================================================  ==========================
 
     ``step`` also takes a ready-made :class:`~peg_envs.primitives.Primitive` (what
     :class:`~peg_envs.wrappers.DiscretePrimitives` passes: its f_lim = inf lies outside the Box). Bad input: a
     ``k`` outside {0, 1, 2}, parameters of the wrong shape, or NaN / infinite parameters raise ``ValueError``;
     finite parameters outside the Box are clipped to it (the convention for continuous actions). A primitive
-    exits on force (``|<v_d, F_ext>| / |v_d| > f_lim``), on travel (25 mm, 4 deg), on a time-out, or on a safety
-    stop (force over ``safety_force``, leaving the workspace); see :mod:`peg_envs.controller`.
+    exits on force (``|<v_d, F_ext>| / |v_d| > f_lim``), on travel (``translation_limit``, ``rotation_limit``), on
+    ``primitive_timeout``, or on a safety stop (force over ``safety_force``, torque over ``safety_torque``, tilt
+    over ``max_tilt``, leaving the workspace); see :mod:`peg_envs.controller` and :mod:`peg_envs.primitives`.
 
-    ## Observation Space
+    .. rubric:: Observation Space
 
-    ``Box(18)``, float32, in the *nominal* hole frame: tip position (cm), orientation as a rotation vector (deg),
-    linear (cm/s) and angular (deg/s) velocity, external force (N) and torque about the tip (N cm); the table is
-    in :mod:`peg_envs.task`.
+    ``Box(18)``, float32, the tool state in the *nominal* hole frame (:data:`peg_envs.task.OBSERVATION_LAYOUT`),
+    clipped to bounds beyond the workspace and the safety limits (so only transient spikes are cut); a NaN reading
+    reads as 0:
 
-    ## Rewards
+    .. observation-table::
+
+    .. rubric:: Rewards
 
     ``10 ** (3 - d)``, ``d`` the distance in cm from the tip to the goal (the true hole's axis at its bottom):
-    about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. On the successful step it
-    counts the primitives left in the budget (``success_reward_to_go``, see
-    :class:`~peg_envs.task.PegTask`).
+    about 1e-4 at reset, 1000 at the goal; 0 on the step the simulation goes unstable. With
+    ``success_reward_to_go`` the successful step's reward counts the goal reward once for every primitive left in
+    the budget (discounted by ``reward_to_go_discount``).
 
-    ## Starting State
+    .. rubric:: Starting State
 
-    The true hole is the nominal plus N(0, (2 mm, 2 mm, 0.5 deg)) on x, y, yaw; the tip starts 30 mm above the
-    nominal hole, x and y uniform in [-30, 30] mm, yaw uniform in [-10, 10] deg; the F/T sensor is tared there.
+    The true hole is the nominal one (``hole_position``, ``hole_yaw``) plus Gaussian noise of standard deviation
+    ``hole_noise_std`` on x, y and yaw; the tip starts ``start_height`` above the nominal hole, x and y uniform
+    within ``start_xy_range``, yaw uniform within ``start_yaw_range``; the F/T sensor is tared there. One seed
+    gives one episode, in simulation and on a real cell alike.
 
-    ## Episode End
+    .. rubric:: Episode End
 
     **Termination** on success (the tip within ``success_tolerance`` of the hole bottom and within
     ``success_radius`` of its axis), on a safety stop, or when the simulation goes unstable (NaN state, deep
@@ -308,74 +278,40 @@ class PegInHoleEnv(PrimitiveActions, PegSimEnv):
     at reset), ``primitive`` (its name), ``travel`` (m, or rad for a rotation), ``duration`` (s of robot time),
     ``safety_stop``, ``detail``, ``n_primitives``, ``true_hole_pose`` (x, y, z in m, yaw in rad), ``unstable``.
 
-    ## Arguments
+    .. rubric:: Arguments
 
-    Each default is written once, in the object the keyword sets (:class:`~peg_envs.task.PegTask`,
-    :class:`~peg_envs.primitives.PrimitiveConfig`, :mod:`peg_envs.geometry`); the values are repeated here to read.
+    Keywords of ``gym.make(id, ...)`` and of the constructor, declared once in :mod:`peg_envs.config`
+    (:data:`~peg_envs.config.SIM_SETTINGS`); an unknown keyword raises ``TypeError``, a bad value ``ValueError``,
+    each naming the keyword::
 
-    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
-        (default "square")
-    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); default ``None``: the paper's size
-    :param clearance: hole size minus peg size (m); default ``None``: the paper's (round: 0.1 mm, see the docs)
-    :param max_primitives: primitives per episode before truncation (default 20; the paper's H is 10 or 20)
-    :param hole_position: nominal position of the hole's top-surface centre (m; default the origin)
-    :param hole_yaw: nominal yaw of the hole (rad; default 0)
-    :param hole_depth: depth of the hole, also the goal depth (m; default 0.02)
-    :param peg_length: length of the peg (m; default 0.05)
-    :param hole_noise_std: std of the true hole pose about the nominal on x, y, yaw (m, m, rad; default
-        (0.002, 0.002, 0.5 deg))
-    :param start_height: tip height above the nominal hole at reset (m; default 0.03)
-    :param start_xy_range: half-width of the uniform reset range of x and y (m; default 0.03)
-    :param start_yaw_range: half-width of the uniform reset range of yaw (rad; default 10 deg)
-    :param success_tolerance: success height tolerance above the hole bottom (m; default 0.002)
-    :param success_radius: success distance tolerance from the hole axis (m; default 0.003)
-    :param success_reward_to_go: on success, the last reward counts the goal reward for every primitive left
-        (default ``True``; see :class:`~peg_envs.task.PegTask`); ``False`` gives the paper's reward alone
-    :param reward_to_go_discount: discount per step left of that reward to go (dimensionless, (0, 1]; default 1:
-        every step left counts once; see :class:`~peg_envs.task.PegTask`)
-    :param v_max: translation speed at parameter norm 1 (m/s; default 0.005)
-    :param w_max: rotation speed at parameter norm 1 (rad/s; default 0.1)
-    :param translation_limit: travel limit of translation and insertion (m; default 0.025)
-    :param rotation_limit: travel limit of rotation (rad; default 4 deg)
-    :param primitive_timeout: time-out of each primitive (s of robot time; default 10)
-    :param rotation_lever_arm: lever arm that turns the rotation's torque into a force for f_lim (m; default 0.025)
-    :param safety_force: external force that stops any primitive and ends the episode (N; default 30)
-    :param safety_torque: external torque that stops any primitive and ends the episode (N m; default 3)
-    :param workspace_half_width: half-width in x and y of the workspace around the nominal hole (m; default 0.06)
-    :param max_tilt: tilt from vertical that triggers a safety stop (rad; default 20 deg)
-    :param robot_kwargs: further keywords of :class:`~peg_envs.robots.mujoco_robot.MujocoRobot` (timestep,
-        control_period, stiffness, friction, solref, force_noise, filter_cutoff, ...; default ``None``: none)
-    :param render_mode: ``None`` (default), ``"rgb_array"`` (:meth:`render` draws the current state),
-        ``"rgb_array_list"`` (:meth:`render` returns the frames taken during the primitives since the last call) or
-        ``"human"`` (a MuJoCo viewer, synced at every frame time); see **Rendering**
-    :param render_every: robot control periods between two frames taken while a primitive runs (control periods,
-        default 5, 30 ms each by default: 150 ms of robot time per frame); ``metadata["render_fps"]`` is
-        ``1 / (render_every * control_period)``, 6.67 frames per s at the defaults, so a video plays in robot time
-    :param frame_per_step: ``render_mode="rgb_array"`` only: hand out a primitive's frames one per step, for video
-        recorders that take one frame per step (see **Rendering**); default ``False``
-    :param width: width of rendered frames (px; default 320)
-    :param height: height of rendered frames (px; default 240)
+        env = gymnasium.make("PegSquare-v0", max_primitives=10, render_mode="rgb_array")
+
+    .. settings-table::
 
     **Rendering** (camera ``"side"``; the renderer is created at the first frame). With ``"rgb_array_list"``,
     ``"human"``, or ``"rgb_array"`` plus ``frame_per_step``, a frame is taken at reset and then every
     ``render_every`` control periods of robot time, counted from the reset and including the settling after each
-    stop (a stop settles 4 periods in one physics call: frames due inside it show its end), so an episode of
-    ``T`` robot seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames.
-    Gymnasium's ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``python -m rl_zoo3.record_video``) call :meth:`render`
-    once per step and keep one array per call, so they can only get every frame if each frame is a step:
-    ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its
-    first frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
+    stop (a stop settles in one physics call: frames due inside it show its end), so an episode of ``T`` robot
+    seconds after the reset yields ``1 + floor(T / (render_every * control_period))`` frames. Gymnasium's
+    ``RecordVideo`` and SB3's ``VecVideoRecorder`` (``python -m rl_zoo3.record_video``) call :meth:`render` once
+    per step and keep one array per call, so they can only get every frame if each frame is a step:
+    ``frame_per_step=True`` runs the primitive on the step that receives it, which returns (and renders) its first
+    frame with the observation the primitive started from, reward 0, neither terminated nor truncated and
     ``info["frame_replay"] = True``; the following steps ignore their action and return the next frames the same
     way, and the one that returns the last frame returns the primitive's real observation, reward, termination and
     info. Episodes and rewards are unchanged; only the step count grows (one per frame). A step whose primitive
     took no frame (a zero-velocity primitive) still renders one, the current state. Rendering does not touch the
     physics: trajectories are bit-identical with and without it.
 
-    ## Version History
+    .. rubric:: Version History
 
     * v0: the paper's tasks (square, triangle, pentagon, tighter square, round), primitives and reward, with the
       reward to go on success; ``render_every`` / ``frame_per_step`` frames during primitives.
     """
+
+
+PegInHoleEnv.__doc__ = fill_marker(document_settings(PegInHoleEnv.__doc__, SIM_SETTINGS), ".. observation-table::",
+                                   observation_table())
 
 
 class _FrameTap(Robot):
@@ -411,3 +347,4 @@ class _FrameTap(Robot):
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._robot, name)  # optional, duck-typed methods such as tare()
+

@@ -4,14 +4,14 @@ A primitive is data (:class:`Primitive`): a commanded twist, a force limit, a tr
 :mod:`peg_envs.controller` executes it. The agent's action is ``(k, x)`` with ``k`` in {0, 1, 2}
 (translation, rotation, insertion) and ``x`` the parameters of all three primitives concatenated:
 
-=====  ==========  ===============================================  ==================
-slice  primitive   parameters                                       bounds
-=====  ==========  ===============================================  ==================
-0:4    translation (vx, vy, vz) in units of ``v_max``, f_lim (N)    [-1, 1]^3, [0, 5]
-4:8    rotation    (w_roll, w_pitch, w_yaw) in units of ``w_max``,  [-1, 1]^3, [0, 5]
-                   f_lim (N)
-8:9    insertion   f_lim (N)                                        [0, 5]
-=====  ==========  ===============================================  ==================
+=====  ===========  ===============================================  ==================
+slice  primitive    parameters                                       bounds
+=====  ===========  ===============================================  ==================
+0:4    translation  (vx, vy, vz) in units of ``v_max``, f_lim (N)    [-1, 1]^3, [0, 5]
+4:8    rotation     (w_roll, w_pitch, w_yaw) in units of ``w_max``,  [-1, 1]^3, [0, 5]
+                    f_lim (N)
+8:9    insertion    f_lim (N)                                        [0, 5]
+=====  ===========  ===============================================  ==================
 
 Conventions where the paper is silent or ambiguous:
 
@@ -35,13 +35,12 @@ Conventions where the paper is silent or ambiguous:
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
 
-from peg_envs.checks import check_number
+from peg_envs.config import PrimitiveConfig
 
 #: number of Box entries owned by each discrete action, in order (translation, rotation, insertion)
 ACTION_PARAMETER_SIZES: tuple[int, ...] = (4, 4, 1)
@@ -87,33 +86,6 @@ class Primitive:
     @property
     def is_rotation(self) -> bool:
         return self.kind is PrimitiveType.ROTATION
-
-
-@dataclass(frozen=True)
-class PrimitiveConfig:
-    """Constants of the primitives.
-
-    :param v_max: translation and insertion speed at parameter norm 1 (m/s); the paper's 0.5 cm/s
-    :param w_max: rotation speed at parameter norm 1 (rad/s); see the module docstring
-    :param translation_limit: travel limit of translation and insertion (m); the paper's 25 mm
-    :param rotation_limit: travel limit of rotation (rad); the paper's 4 degrees
-    :param timeout: time-out of every primitive (s); twice the duration of a full-speed translation
-    :param rotation_lever_arm: lever arm of the rotation force limit (m)
-    :param min_speed_fraction: speeds below this fraction of the maximum count as no motion
-    """
-
-    v_max: float = 0.005
-    w_max: float = 0.1
-    translation_limit: float = 0.025
-    rotation_limit: float = math.radians(4.0)
-    timeout: float = 10.0
-    rotation_lever_arm: float = 0.025
-    min_speed_fraction: float = 1e-3
-
-    def __post_init__(self) -> None:
-        for name in ("v_max", "w_max", "translation_limit", "rotation_limit", "timeout", "rotation_lever_arm"):
-            check_number(name, getattr(self, name), low=0.0, low_open=True)
-        check_number("min_speed_fraction", self.min_speed_fraction, low=0.0, high=1.0)
 
 
 def validate_action(action, n_params: int = sum(ACTION_PARAMETER_SIZES)) -> tuple[int, np.ndarray]:

@@ -10,18 +10,17 @@ Typical use, with ``peg-robot-server`` running beside the arm::
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from peg_envs.actions import PrimitiveActions
-from peg_envs.checks import check_number
-from peg_envs.controller import NON_FINITE, PrimitiveResult, non_finite_fields
-from peg_envs.env_base import MAX_PRIMITIVES, PegEnvBase
-from peg_envs.primitives import PrimitiveConfig
+from peg_envs.config import REAL_SETTINGS, EpisodeConfig, PrimitiveConfig, RealConfig, document_settings, read_settings
+from peg_envs.controller import PrimitiveResult
+from peg_envs.env_base import PegEnvBase
 from peg_envs.robots.base import Robot, RobotFault, ToolState
-from peg_envs.task import EpisodeStart, HolePose, PegTask, StepOutcome
+from peg_envs.robots.limits import NON_FINITE, non_finite_fields
+from peg_envs.task import EpisodeStart, PegTask, StepOutcome
 
 
 def configure_twin(env: PegRealEnv, start: EpisodeStart) -> None:
@@ -30,7 +29,9 @@ def configure_twin(env: PegRealEnv, start: EpisodeStart) -> None:
 
 
 class PegRealEnv(PrimitiveActions, PegEnvBase):
-    """## Description
+    """Peg insertion on a real robot, or its digital twin (id ``PegReal-v0``).
+
+    .. rubric:: Description
 
     Peg insertion on a robot behind the :class:`~peg_envs.robots.base.Robot` interface (a physical arm, or the
     digital twin of :mod:`peg_envs.robots.twin`). Task, primitives, their exit conditions, the controller and the
@@ -38,22 +39,22 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
     a policy trained in simulation runs here unchanged. What differs is the robot and what a real cell can know:
     the hole pose is only the configured **nominal** pose.
 
-    ## Action Space
+    .. rubric:: Action Space
 
     As :class:`~peg_envs.peg_in_hole.PegInHoleEnv`: ``Tuple(Discrete(3), Box(9))``, ``action_parameter_sizes`` =
     (4, 4, 1), or a ready-made :class:`~peg_envs.primitives.Primitive`.
 
-    ## Observation Space
+    .. rubric:: Observation Space
 
     As :class:`~peg_envs.peg_in_hole.PegInHoleEnv`: ``Box(18)``, relative to the nominal hole.
 
-    ## Rewards
+    .. rubric:: Rewards
 
     ``10 ** (3 - d)`` measures ``d`` (cm) to the goal under the *nominal* hole (the true one is unknown), so it is
     an estimate, not the sim's reward; on success it counts the primitives left, as in the sim
     (``success_reward_to_go``, see :class:`~peg_envs.task.PegTask`).
 
-    ## Starting State
+    .. rubric:: Starting State
 
     Reset first stops the robot and, if the tip is below the start height, lifts it straight up along the hole
     axis (``retract``) so that it never drags the peg sideways out of the hole; then it calls ``reset_hook``, moves
@@ -61,7 +62,7 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
     tares the F/T sensor if the robot has ``tare()``. A non-finite reading after the move raises
     :class:`~peg_envs.robots.base.RobotFault`.
 
-    ## Episode End
+    .. rubric:: Episode End
 
     **Success**: the tip is at least ``goal_depth - success_tolerance`` below the nominal top surface along the
     hole axis (the plate around the hole stops a peg that is not in it), or ``success_fn(state, nominal)`` if given
@@ -75,69 +76,43 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
     **Info**: ``is_success``, ``exit_reason``, ``primitive``, ``travel``, ``duration``, ``safety_stop``,
     ``detail``, ``n_primitives``, ``fault``, ``depth`` (m below the nominal top surface).
 
-    ## Arguments
+    .. rubric:: Arguments
 
-    :param robot: a Robot, or the address (``"host:port"`` or ``(host, port)``) of a ``peg-robot-server``
-    :param token: the server's shared token, when ``robot`` is an address (default ``None``: none)
-    :param timeout: seconds to wait for each reply of the server, when ``robot`` is an address (s; default 5)
-    :param hole_position: nominal position of the hole's top-surface centre in the robot base frame (m; default
-        the origin)
-    :param hole_yaw: nominal yaw of the hole about the vertical (rad; default 0)
-    :param max_primitives: primitives per episode before truncation (default 20)
-    :param task: reset ranges, goal depth, success tolerance, workspace, safety limits; default ``None``: a
-        default :class:`~peg_envs.task.PegTask`, the sim env's
-    :param primitive_config: speeds and travel limits of the primitives; default ``None``: a default
-        :class:`~peg_envs.primitives.PrimitiveConfig`, the sim env's
-    :param safety_force: replaces ``task.safety_force``, the external force that stops any primitive and ends the
-        episode (N; default ``None``: the task's, 30 N by default)
-    :param safety_torque: replaces ``task.safety_torque`` (N m; default ``None``: the task's, 3 N m by default)
-    :param success_fn: ``(state, nominal_hole) -> bool`` replacing the depth test (default ``None``)
-    :param retract: lift the tip to the start height along the hole axis before the reset move (default ``True``)
-    :param reset_hook: ``(env, EpisodeStart) -> None`` called in reset before the move to the start pose, with what
-        the reset drew from its seed (:class:`~peg_envs.task.EpisodeStart`); :func:`configure_twin` for a digital
-        twin (default ``None``)
+    ``robot``: a Robot, or the address (``"host:port"`` or ``(host, port)``) of a ``peg-robot-server``. The other
+    keywords are declared in :mod:`peg_envs.config` (:data:`~peg_envs.config.REAL_SETTINGS`; the nominal hole and
+    ``max_primitives`` are the sim env's):
 
-    ## Version History
+    .. settings-table::
 
-    * v0: the sim's primitives on any Robot, locally or through ``peg-robot-server``. Issue 15: built on the
-      sim's base (:mod:`peg_envs.env_base`), ``step`` also takes a ready-made ``Primitive``.
+    .. rubric:: Version History
+
+    * v0: the sim's primitives on any Robot, locally or through ``peg-robot-server``, on the sim's base
+      (:mod:`peg_envs.env_base`); ``step`` also takes a ready-made ``Primitive``.
     """
 
     metadata = {"render_modes": []}
     robot: Any  # any Robot; the optional methods (tare, configure, reset_fault) are duck-typed
 
-    def __init__(
-        self,
-        robot: Robot | str | tuple[str, int],
-        *,
-        token: str | None = None,
-        timeout: float = 5.0,
-        hole_position: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        hole_yaw: float = 0.0,
-        max_primitives: int = MAX_PRIMITIVES,
-        task: PegTask | None = None,
-        primitive_config: PrimitiveConfig | None = None,
-        safety_force: float | None = None,
-        safety_torque: float | None = None,
-        success_fn: Callable[[ToolState, HolePose], bool] | None = None,
-        retract: bool = True,
-        reset_hook: Callable[[PegRealEnv, EpisodeStart], None] | None = None,
-    ) -> None:
+    def __init__(self, robot: Robot | str | tuple[str, int], **settings: Any) -> None:
         # Checked before connecting (the base builds the robot last): a bad value must fail here, naming itself.
-        check_number("timeout", timeout, low=0.0, low_open=True)
-        task = task or PegTask()
+        given = read_settings(REAL_SETTINGS, settings, type(self).__name__)
+        real = RealConfig(**given.get(RealConfig, {}))
+        task = real.task or PegTask()
         # the keywords replace the task's fields, so that the task stays the one place the limits are read from
-        if safety_force is not None:
-            task = dataclasses.replace(task, safety_force=safety_force)  # PegTask checks it
-        if safety_torque is not None:
-            task = dataclasses.replace(task, safety_torque=safety_torque)
+        if real.safety_force is not None:
+            task = dataclasses.replace(task, safety_force=real.safety_force)  # PegTask checks it
+        if real.safety_torque is not None:
+            task = dataclasses.replace(task, safety_torque=real.safety_torque)
         self._owns_robot = not isinstance(robot, Robot)
-        super().__init__(lambda: _connect(robot, token, timeout), task=task,
-                         primitive_config=primitive_config or PrimitiveConfig(), hole_position=hole_position,
-                         hole_yaw=hole_yaw, max_primitives=max_primitives)
-        self.success_fn = success_fn
-        self.retract = retract
-        self.reset_hook = reset_hook
+        primitive_config = real.primitive_config or PrimitiveConfig()
+        # the client's own clock ends a primitive too: a frozen or creeping robot clock must not run it forever
+        max_motion_time = 2.0 * primitive_config.timeout + 5.0
+        super().__init__(lambda: _connect(robot, real.token, real.timeout, max_motion_time), task=task,
+                         primitive_config=primitive_config,
+                         episode=EpisodeConfig(**given.get(EpisodeConfig, {})))
+        self.success_fn = real.success_fn
+        self.retract = real.retract
+        self.reset_hook = real.reset_hook
 
     def depth(self, state: ToolState) -> float:
         """Depth of the tip below the nominal top surface along the (vertical) hole axis (m)."""
@@ -185,10 +160,15 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
         return {"fault": outcome.fault, "depth": self.depth(state)}
 
 
-def _connect(robot: Robot | str | tuple[str, int], token: str | None, timeout: float) -> Robot:
+
+PegRealEnv.__doc__ = document_settings(PegRealEnv.__doc__, REAL_SETTINGS)
+
+
+def _connect(robot: Robot | str | tuple[str, int], token: str | None, timeout: float,
+             max_motion_time: float = 60.0) -> Robot:
     """``robot`` itself, or a :class:`~peg_envs.robots.remote.RemoteRobot` connected to its address."""
     if isinstance(robot, Robot):
         return robot
     from peg_envs.robots.remote import RemoteRobot
 
-    return RemoteRobot(robot, token=token, timeout=timeout)
+    return RemoteRobot(robot, token=token, timeout=timeout, max_motion_time=max_motion_time)

@@ -1,7 +1,7 @@
 """Unit-quaternion helpers in MuJoCo's ``(w, x, y, z)`` order.
 
-Rotations go through MuJoCo's own C functions (``mju_rotVecQuat``, ``mju_quat2Mat``): about 1 us a call
-against 40 us for the same maths in numpy (``np.cross`` alone costs 15 us), and the observation rotates five
+Rotations go through MuJoCo's own C functions (``mju_rotVecQuat``, ``mju_quat2Mat``), an order of magnitude
+cheaper than the same maths in numpy's small-array calls, and the observation rotates five
 vectors per primitive. They need only the ``mujoco`` package, not a model, so robots that are not simulated
 use them as well.
 """
@@ -15,18 +15,22 @@ import mujoco
 import numpy as np
 
 
-def quat_mul(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> np.ndarray:
-    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``); plain floats in are the fastest."""
+def quat_mul_floats(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> tuple[float, float, float, float]:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``) as a tuple: in plain floats, it costs less than
+    building an array, which matters where it runs every control period."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
     )
+
+
+def quat_mul(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``); plain floats in are the fastest."""
+    return np.array([*quat_mul_floats(a, b)])
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -69,7 +73,7 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     return v * (2.0 * math.atan2(s, w) / s)
 
 
-def quat_angle(q: np.ndarray) -> float:
+def quat_angle(q: np.ndarray | Sequence[float]) -> float:
     """Rotation angle of a unit quaternion (rad, in [0, pi])."""
     s = math.sqrt(float(q[1] * q[1] + q[2] * q[2] + q[3] * q[3]))
     return 2.0 * math.atan2(s, abs(float(q[0])))

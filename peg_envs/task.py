@@ -5,19 +5,8 @@ A hole pose is its top-surface centre (m, base frame) and its yaw about the vert
 The *nominal* hole pose is what the agent is told; the *true* pose (nominal plus noise) is where the hole
 is, and only reward and success use it.
 
-Observation (float32, shape (18,)), in the nominal hole frame:
-
-=====  ======================================================  ======  ==============
-index  quantity                                                unit    clipped to
-=====  ======================================================  ======  ==============
-0:3    tip position relative to the nominal hole                cm      +-10
-3:6    peg orientation relative to the nominal hole, rotvec    deg     +-180
-6:9    tip linear velocity                                      cm/s    +-10
-9:12   angular velocity                                         deg/s   +-180
-12:15  external force on the peg                                N       +-50
-15:18  external torque on the peg about the tip                 N cm    +-500
-=====  ======================================================  ======  ==============
-
+The observation (float32, shape (18,)) is the tool state in the nominal hole frame, entry by entry as
+:data:`OBSERVATION_LAYOUT` declares it (:func:`observation_table` writes it out, in the env docstrings).
 Centimetres and degrees keep every entry of order 1 to 10 at the scale of the task; the clip bounds lie
 beyond the workspace and the safety limits, so they only cut transient spikes (a saturating sensor).
 
@@ -36,16 +25,34 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from peg_envs.checks import check_number, check_vector
-from peg_envs.controller import MAX_TILT, SAFETY_FORCE, SAFETY_TORQUE, PrimitiveResult, Workspace
-from peg_envs.geometry import HOLE_DEPTH
+from peg_envs.config import TaskConfig, document
+from peg_envs.controller import PrimitiveResult, Workspace
 from peg_envs.robots.base import ToolState
 from peg_envs.rotations import quat_mul, quat_rotate, quat_rotate_rows, quat_to_rotvec, yaw_quat
 
-_OBS_BOUND = np.array([10.0] * 3 + [180.0] * 3 + [10.0] * 3 + [180.0] * 3 + [50.0] * 3 + [500.0] * 3, dtype=np.float32)
+#: the observation, three entries (x, y, z) per row: quantity, unit, the factor from SI to that unit, clip bound
+OBSERVATION_LAYOUT: tuple[tuple[str, str, float, float], ...] = (
+    ("tip position relative to the nominal hole", "cm", 100.0, 10.0),
+    ("peg orientation relative to the nominal hole, as a rotation vector", "deg", 180.0 / math.pi, 180.0),
+    ("tip linear velocity", "cm/s", 100.0, 10.0),
+    ("angular velocity", "deg/s", 180.0 / math.pi, 180.0),
+    ("external force on the peg", "N", 1.0, 50.0),
+    ("external torque on the peg about the tip", "N cm", 100.0, 500.0),
+)
+_OBS_BOUND = np.array([bound for *_, bound in OBSERVATION_LAYOUT for _ in "xyz"], dtype=np.float32)
 _OBS_BOUND_64 = _OBS_BOUND.astype(np.float64)
-# what each observation entry's SI value is multiplied by: cm, degrees, cm/s, degrees/s, N, N cm
-_OBS_SCALE = np.array([100.0] * 3 + [180.0 / math.pi] * 3 + [100.0] * 3 + [180.0 / math.pi] * 3 + [1.0] * 3 + [100.0] * 3)
+_OBS_SCALE = np.array([scale for _, _, scale, _ in OBSERVATION_LAYOUT for _ in "xyz"])
+
+
+def observation_table() -> list[str]:
+    """The rows of :data:`OBSERVATION_LAYOUT` as an reST list-table, one row per entry."""
+    lines = [".. list-table::", "   :header-rows: 1", "", "   * - Num", "     - Observation", "     - Min", "     - Max",
+             "     - Unit"]
+    for row, (quantity, unit, _, bound) in enumerate(OBSERVATION_LAYOUT):
+        for i, axis in enumerate("xyz"):
+            lines += [f"   * - {3 * row + i}", f"     - {quantity}, {axis}", f"     - {-bound:g}", f"     - {bound:g}",
+                      f"     - {unit}"]
+    return lines
 
 
 @dataclass(frozen=True)
@@ -111,63 +118,11 @@ class StepOutcome:
         }
 
 
+@document
 @dataclass(frozen=True)
-class PegTask:
-    """Constants of the task (the paper's simulation setup by default).
-
-    :param hole_noise_std: standard deviation of the true hole pose about the nominal on (x, y, yaw) (m, m, rad)
-    :param start_height: height of the tip above the nominal hole's top surface at reset (m)
-    :param start_xy_range: half-width of the uniform reset range of the tip's x and y (m)
-    :param start_yaw_range: half-width of the uniform reset range of the peg's yaw (rad)
-    :param goal_depth: depth of the goal below the top surface, i.e. the hole's bottom (m)
-    :param success_tolerance: success when the tip is within this height of the goal depth (m)
-    :param success_radius: ... and within this distance of the hole axis (m)
-    :param reward_unit: length unit of the reward distance (m); 0.01 = cm
-    :param workspace_half_width: half-width of the workspace box around the nominal hole, x and y (m)
-    :param workspace_height: top of the workspace above the nominal top surface (m)
-    :param workspace_depth: bottom of the workspace below the nominal top surface (m)
-    :param max_tilt: largest tilt of the peg from vertical before a safety stop (rad)
-    :param safety_force: external force that stops any primitive and ends the episode (N), far above any f_lim
-    :param safety_torque: external torque that stops any primitive and ends the episode (N m)
-    :param success_reward_to_go: on success the episode ends, and its last reward counts the goal reward once
-        for every primitive left in the budget, as if the peg stayed at the goal until truncation; ``False``: the
-        paper's reward alone. Why (without it, hovering short of the bottom out-earns inserting, and a measured
-        run learned that): docs/peg_envs.md, "Reward, success, episode end", the one place it is explained.
-    :param reward_to_go_discount: discount per step left of that reward to go (dimensionless, in (0, 1]): the
-        last reward is the goal reward times ``sum(discount ** i for i in range(steps_left + 1))``; 1 (default)
-        counts every step left once. Set to the learner's gamma, it pays exactly the discounted value of staying
-        at the goal: with 0.3 s velocity steps, 1 makes one success worth up to 3e5, which we read as swamping
-        SAC's critic (docs/peg_envs.md, "Baselines")
-    """
-
-    hole_noise_std: tuple[float, float, float] = (0.002, 0.002, math.radians(0.5))
-    start_height: float = 0.03
-    start_xy_range: float = 0.03
-    start_yaw_range: float = math.radians(10.0)
-    goal_depth: float = HOLE_DEPTH
-    success_tolerance: float = 0.002
-    success_radius: float = 0.003
-    reward_unit: float = 0.01
-    workspace_half_width: float = 0.06
-    workspace_height: float = 0.06
-    workspace_depth: float = 0.04
-    max_tilt: float = MAX_TILT
-    safety_force: float = SAFETY_FORCE
-    safety_torque: float = SAFETY_TORQUE
-    success_reward_to_go: bool = True
-    reward_to_go_discount: float = 1.0
-
-    def __post_init__(self) -> None:
-        check_vector("hole_noise_std", self.hole_noise_std, 3, low=0.0)
-        # start_height may be negative: a start inside the hole (the tests start there to probe its walls)
-        check_number("start_height", self.start_height)
-        for name in ("goal_depth", "reward_unit", "workspace_half_width", "workspace_height", "workspace_depth",
-                     "safety_force", "safety_torque"):
-            check_number(name, getattr(self, name), low=0.0, low_open=True)
-        for name in ("start_xy_range", "start_yaw_range", "success_tolerance", "success_radius"):
-            check_number(name, getattr(self, name), low=0.0)
-        check_number("max_tilt", self.max_tilt, low=0.0, high=math.pi, low_open=True)
-        check_number("reward_to_go_discount", self.reward_to_go_discount, low=0.0, high=1.0, low_open=True)
+class PegTask(TaskConfig):
+    """The task: reset draw, observation, reward and success, from the constants of
+    :class:`~peg_envs.config.TaskConfig` (the paper's simulation setup by default)."""
 
     # --- spaces and observation ------------------------------------------------------------------------------
     @staticmethod
@@ -176,7 +131,7 @@ class PegTask:
 
     @staticmethod
     def observation(state: ToolState, nominal: HolePose) -> np.ndarray:
-        """The agent's observation: the tool state in the nominal hole frame (see the module table)."""
+        """The agent's observation: the tool state in the nominal hole frame (:data:`OBSERVATION_LAYOUT`)."""
         inv = yaw_quat(-nominal.yaw)
         values = state.floats()
         # position relative to the hole, linear and angular velocity, force, torque: one (5, 3) array, one rotation
@@ -185,9 +140,9 @@ class PegTask:
         rotated = quat_rotate_rows(inv, rows)
         obs = np.empty(18)
         obs[0:3] = rotated[0]
-        obs[3:6] = quat_to_rotvec(quat_mul(inv.tolist(), values[3:7]))  # the product in floats: numpy's scalars cost 2 us
+        obs[3:6] = quat_to_rotvec(quat_mul(inv.tolist(), values[3:7]))  # in floats: numpy scalars cost more than the product
         obs[6:18] = rotated[1:].reshape(12)
-        obs *= _OBS_SCALE  # the units of the module table (x * 180 / pi is what np.degrees computes)
+        obs *= _OBS_SCALE  # the units of OBSERVATION_LAYOUT (x * 180 / pi is what np.degrees computes)
         np.maximum(obs, -_OBS_BOUND_64, out=obs)  # np.clip's work, without its Python wrapper
         np.minimum(obs, _OBS_BOUND_64, out=obs)
         obs[np.isnan(obs)] = 0.0  # a NaN reading reads as 0; infinities are clipped to the bound above

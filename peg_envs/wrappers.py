@@ -5,7 +5,7 @@
   DQN.
 * :class:`~peg_envs.velocity.PegVelocityEnv` (ids ``Peg<Shape>Velocity-v0``): continuous velocity control, a
   Cartesian twist (``Box(6)``) held for a fixed time each step, for SAC. It lives in :mod:`peg_envs.velocity`
-  and is re-exported here, where it was defined until issue 15.
+  and is re-exported here.
 
 Both share :class:`~peg_envs.peg_in_hole.PegInHoleEnv`'s robot, task, reset, observation, reward, success,
 safety checks and termination; only the action interface differs. This module also holds :class:`ScaleReward`.
@@ -48,6 +48,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from peg_envs.config import (
+    DISCRETE_ENV_SETTINGS,
+    DISCRETE_SETTINGS,
+    DiscreteConfig,
+    SceneConfig,
+    document_settings,
+    read_settings,
+    settings_of,
+)
+from peg_envs.geometry import PegShape
 from peg_envs.peg_in_hole import PegInHoleEnv
 from peg_envs.primitives import (
     ACTION_PARAMETER_SIZES,
@@ -105,9 +115,10 @@ class DiscretePrimitiveSpec:
         return primitive
 
 
-def discrete_primitive_specs(translation_axes: str = "xy", rotation_axes: str = "z",
-                             speeds: Sequence[float] = (0.4, 1.0),
-                             force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf)) -> tuple[DiscretePrimitiveSpec, ...]:
+def discrete_primitive_specs(translation_axes: str = DiscreteConfig.translation_axes,
+                             rotation_axes: str = DiscreteConfig.rotation_axes,
+                             speeds: Sequence[float] = DiscreteConfig.speeds,
+                             force_limits: Sequence[float] = DiscreteConfig.force_limits) -> tuple[DiscretePrimitiveSpec, ...]:
     """The action table: translations, then rotations (per axis, + before -, per speed, per force limit),
     then one full-speed insertion per force limit. See the module docstring for the defaults."""
     for axes in (translation_axes, rotation_axes):
@@ -132,14 +143,14 @@ def discrete_primitive_specs(translation_axes: str = "xy", rotation_axes: str = 
 class DiscretePrimitives(gym.ActionWrapper):
     """The discrete-primitive baseline (Vuong et al.): a ``Discrete(52)`` action over a peg-in-hole env.
 
-    ## Description
+    .. rubric:: Description
 
     The paper's discrete baseline: each action is one primitive with fixed parameters, drawn from a table of
     directions, speeds and force limits, run by the wrapped env's controller. The registered
     ``Peg<Task>Discrete-v0`` ids are this wrapper around :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, built by
     :func:`make_discrete_env`.
 
-    ## Action Space
+    .. rubric:: Action Space
 
     ``Discrete(52)`` by default, in the order of :func:`discrete_primitive_specs` (:attr:`specs` lists them,
     ``str(spec)`` names one):
@@ -162,37 +173,47 @@ class DiscretePrimitives(gym.ActionWrapper):
     The contact preload a stop keeps is a robot option (``MujocoRobot(stop_keeps_preload=True)``), which
     :func:`make_discrete_env` (the registered ids) turns on; see docs/peg_envs.md, "Baselines".
 
-    ## Observation Space, Rewards, Starting State, Episode End
+    .. rubric:: Observation Space
 
-    The wrapped env's (see :class:`~peg_envs.peg_in_hole.PegInHoleEnv`): the same observation, reward, reset draw,
-    termination and truncation after ``max_primitives`` primitives, and ``info``.
+    The wrapped env's, as :class:`~peg_envs.peg_in_hole.PegInHoleEnv`: ``Box(18)`` in the nominal hole frame.
 
-    ## Arguments
+    .. rubric:: Rewards
 
-    :param env: a :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, possibly wrapped
-    :param translation_axes: axes translated along, both signs each
-    :param rotation_axes: axes rotated about, both signs each
-    :param speeds: speeds of translations and rotations, fractions of ``v_max`` / ``w_max``
-    :param force_limits: force limits (N); ``math.inf`` for none
-    :param scale_timeout: divide each primitive's time-out by its speed, so that every free translation moves
-        the full 25 mm (the earlier reading, which leaves only a 25 mm lattice); default ``False``
+    As :class:`~peg_envs.peg_in_hole.PegInHoleEnv`.
 
-    ## Version History
+    .. rubric:: Starting State
+
+    As :class:`~peg_envs.peg_in_hole.PegInHoleEnv` (the same draw from the same seed).
+
+    .. rubric:: Episode End
+
+    As :class:`~peg_envs.peg_in_hole.PegInHoleEnv`: termination on success, a safety stop or an unstable
+    simulation, truncation after ``max_primitives`` primitives; the same ``info``.
+
+    .. rubric:: Arguments
+
+    ``env``: a :class:`~peg_envs.peg_in_hole.PegInHoleEnv`, possibly wrapped. The keywords of the action table are
+    declared in :mod:`peg_envs.config` (:data:`~peg_envs.config.DISCRETE_SETTINGS`); the registered ids
+    (:func:`make_discrete_env`) take them, ``keep_preload`` and every keyword of
+    :class:`~peg_envs.peg_in_hole.PegInHoleEnv` (:data:`~peg_envs.config.DISCRETE_ENV_SETTINGS`):
+
+    .. settings-table::
+
+    .. rubric:: Version History
 
     * v0: 52 primitives (the paper's 48 + 4), the env's time-out (a 5 mm lattice) and, in the registered ids, the
-      stop that keeps the contact preload (issue 16; ``scale_timeout=True`` and ``keep_preload=False`` give the
-      earlier interface).
+      stop that keeps the contact preload (``scale_timeout=True`` and ``keep_preload=False`` give the reading
+      without preload and with speed-scaled time-outs).
     """
 
-    def __init__(self, env: gym.Env, *, translation_axes: str = "xy", rotation_axes: str = "z",
-                 speeds: Sequence[float] = (0.4, 1.0),
-                 force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf), scale_timeout: bool = False) -> None:
+    def __init__(self, env: gym.Env, **settings: Any) -> None:
+        table = DiscreteConfig(**read_settings(DISCRETE_SETTINGS, settings, type(self).__name__).get(DiscreteConfig, {}))
         super().__init__(env)
         config = getattr(env.unwrapped, "primitive_config", None)
         if not isinstance(config, PrimitiveConfig):
             raise TypeError(f"DiscretePrimitives wraps a PegInHoleEnv, got {type(env.unwrapped).__name__}")
-        self.specs = discrete_primitive_specs(translation_axes, rotation_axes, speeds, force_limits)
-        self.primitives = tuple(spec.primitive(config, scale_timeout) for spec in self.specs)
+        self.specs = discrete_primitive_specs(table.translation_axes, table.rotation_axes, table.speeds, table.force_limits)
+        self.primitives = tuple(spec.primitive(config, table.scale_timeout) for spec in self.specs)
         self.action_space = spaces.Discrete(len(self.specs))
 
     def action(self, action: SupportsInt) -> Primitive:
@@ -205,26 +226,20 @@ class DiscretePrimitives(gym.ActionWrapper):
         return self.primitives[int(action)]
 
 
-def make_discrete_env(shape: str = "square", *, translation_axes: str = "xy", rotation_axes: str = "z",
-                      speeds: Sequence[float] = (0.4, 1.0), force_limits: Sequence[float] = (1.0, 2.0, 3.0, math.inf),
-                      scale_timeout: bool = False, keep_preload: bool = True,
-                      robot_kwargs: dict[str, Any] | None = None, **env_kwargs: Any) -> DiscretePrimitives:
-    """Entry point of the ``Peg<Shape>Discrete-v0`` ids: a :class:`PegInHoleEnv` (``env_kwargs``, e.g.
-    ``max_primitives``) wrapped in :class:`DiscretePrimitives` (the other keywords).
-
-    :param keep_preload: a stop keeps the contact preload (``MujocoRobot(stop_keeps_preload=True)``): the
-        impedance set-point stays where the commanded motion ended, as on a real impedance-controlled arm.
-        Without it a stop releases the contact, and an axis-aligned primitive after a contact slides over the
-        hole without dropping in: no sequence of the table then aligns the peg (docs/peg_envs.md). The hybrid
-        envs keep the default ``False``: this is an asymmetry in the baseline's favour.
-    :param robot_kwargs: further keywords of the robot; ``keep_preload`` is merged in
-    """
-    robot_kwargs = {"stop_keeps_preload": keep_preload, **(robot_kwargs or {})}
-    return DiscretePrimitives(PegInHoleEnv(shape, robot_kwargs=robot_kwargs, **env_kwargs),
-                              translation_axes=translation_axes, rotation_axes=rotation_axes, speeds=speeds,
-                              force_limits=force_limits, scale_timeout=scale_timeout)
+def make_discrete_env(shape: str | PegShape = SceneConfig.shape, **settings: Any) -> DiscretePrimitives:
+    """Entry point of the ``Peg<Shape>Discrete-v0`` ids: a :class:`PegInHoleEnv` (its keywords) wrapped in
+    :class:`DiscretePrimitives` (the keywords of :data:`~peg_envs.config.DISCRETE_SETTINGS`), whose robot keeps the
+    contact preload after a stop unless ``keep_preload=False`` (merged into ``robot_kwargs``)."""
+    given = read_settings(DISCRETE_ENV_SETTINGS, {"shape": shape, **settings}, "make_discrete_env")
+    discrete = DiscreteConfig(**given.get(DiscreteConfig, {}))
+    own = {s.keyword for s in settings_of(DiscreteConfig)}
+    env_settings = {name: value for name, value in settings.items() if name not in own}
+    robot_kwargs = {"stop_keeps_preload": discrete.keep_preload, **(env_settings.pop("robot_kwargs", None) or {})}
+    table = {s.keyword: getattr(discrete, s.field) for s in DISCRETE_SETTINGS}
+    return DiscretePrimitives(PegInHoleEnv(shape, robot_kwargs=robot_kwargs, **env_settings), **table)
 
 
+DiscretePrimitives.__doc__ = document_settings(DiscretePrimitives.__doc__, settings_of(DiscreteConfig))
 make_discrete_env.metadata = PegInHoleEnv.metadata  # type: ignore[attr-defined]  # gym.make reads render modes here
 
 
@@ -261,7 +276,7 @@ class PotentialShaping(gym.Wrapper):
     Why: the peg reward ``10 ** (3 - d)`` is about 1e-3 at the reset, 6 cm from the goal, and grows only within
     2 cm of it. A primitive travels up to 25 mm, so the primitive agents reach that zone in one or two actions;
     a velocity step moves at most 1.5 mm, and random twists wander about 1 cm in a whole episode, so SAC never
-    sees a reward above its value noise (issue 16). The shaping term pays ``scale`` per cm of progress towards the
+    sees a reward above its value noise. The shaping term pays ``scale`` per cm of progress towards the
     nominal goal from the first step. With ``gamma`` equal to the learner's discount, the shaped Q-function is the
     original one minus ``Phi(s)``: the same greedy policy. On the last step of an episode ``Phi`` of the final
     state counts as usual (the episode does not end at potential 0), so ending far from the goal, by a safety

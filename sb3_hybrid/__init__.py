@@ -2,6 +2,7 @@
 
 from importlib import metadata as _metadata
 
+from sb3_hybrid.hppo import HPPO
 from sb3_hybrid.transfer import fine_tune
 from sb3_hybrid.tsmpdqn import MPDQN, PDQN, TSMPDQN
 
@@ -10,4 +11,4 @@ try:
     __version__ = _metadata.version("sb3-hybrid")
 except _metadata.PackageNotFoundError:  # the source tree on sys.path without an install
     __version__ = "0+unknown"
-__all__ = ["MPDQN", "PDQN", "TSMPDQN", "__version__", "fine_tune"]
+__all__ = ["HPPO", "MPDQN", "PDQN", "TSMPDQN", "__version__", "fine_tune"]

@@ -18,15 +18,39 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import gymnasium as gym
 import optuna
 import yaml
 from torch import nn
 
 import peg_envs  # noqa: F401  (registers the peg-in-hole ids, so no --gym-packages is needed)
+from sb3_hybrid.hppo import HPPO
 from sb3_hybrid.tsmpdqn import MPDQN, PDQN, TSMPDQN
 
-#: the algorithms this package adds to RL Zoo's ``ALGOS``, under their ``--algo`` names
-ALGORITHMS = {"tsmpdqn": TSMPDQN, "mpdqn": MPDQN, "pdqn": PDQN}
+#: the off-policy algorithms this package adds to RL Zoo's ``ALGOS``, under their ``--algo`` names
+OFF_POLICY_ALGORITHMS = {"tsmpdqn": TSMPDQN, "mpdqn": MPDQN, "pdqn": PDQN}
+
+#: every algorithm this package adds to RL Zoo's ``ALGOS``
+ALGORITHMS: dict[str, type[Any]] = {**OFF_POLICY_ALGORITHMS, "hppo": HPPO}
+
+#: the toy hybrid-action envs of :mod:`sb3_hybrid.common.envs`, registered under these Gymnasium ids for RL Zoo
+TOY_ENV_IDS = {
+    "HybridBandit-v0": "sb3_hybrid.common.envs:HybridBanditEnv",
+    "HybridFormBandit-v0": "sb3_hybrid.common.envs:HybridFormBanditEnv",
+    "HybridReach-v0": "sb3_hybrid.common.envs:HybridReachEnv",
+    "HybridMultiDiscreteBandit-v0": "sb3_hybrid.common.envs:HybridMultiDiscreteBanditEnv",
+    "HybridMaskedBandit-v0": "sb3_hybrid.common.envs:HybridMaskedBanditEnv",
+}
+
+
+def register_toy_envs() -> None:
+    """Register :data:`TOY_ENV_IDS` with Gymnasium (idempotent)."""
+    for env_id, entry_point in TOY_ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point)
+
+
+register_toy_envs()
 
 #: hidden layers a trial may pick (the paper's network is "paper": two layers of 128)
 NET_ARCHS = {"small": [64, 64], "paper": [128, 128], "medium": [256, 256]}
@@ -146,7 +170,67 @@ def sample_mpdqn_params(trial: optuna.Trial, n_actions: int, n_envs: int, additi
     return convert_hybrid_params(_suggest_common(trial))
 
 
-SAMPLERS = {"tsmpdqn": sample_tsmpdqn_params, "mpdqn": sample_mpdqn_params, "pdqn": sample_mpdqn_params}
+#: RL Zoo's on-policy net_arch choices, for HPPO (``dict(pi=..., vf=...)``)
+HPPO_NET_ARCHS = {"tiny": [64], "small": [64, 64], "medium": [256, 256]}
+
+
+def convert_hppo_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
+    """Turn the raw parameters of an HPPO trial (``trial.params``) into constructor arguments (RL Zoo's
+    ``HYPERPARAMS_CONVERTER`` for ``--trial-id``).
+
+    :param sampled_params: parameter name -> suggested value
+    :return: keyword arguments of :class:`~sb3_hybrid.HPPO`
+    """
+    hyperparams = dict(sampled_params)
+    hyperparams["gamma"] = 1 - hyperparams.pop("one_minus_gamma")
+    hyperparams["gae_lambda"] = 1 - hyperparams.pop("one_minus_gae_lambda")
+    hyperparams["n_steps"] = 2 ** hyperparams.pop("n_steps_pow")
+    hyperparams["batch_size"] = 2 ** hyperparams.pop("batch_size_pow")
+    net_arch = HPPO_NET_ARCHS[hyperparams.pop("net_arch")]
+    hyperparams["policy_kwargs"] = {
+        "net_arch": {"pi": net_arch, "vf": net_arch},
+        "activation_fn": ACTIVATIONS[hyperparams.pop("activation_fn")],
+        "share_encoder": hyperparams.pop("share_encoder"),
+    }
+    return hyperparams
+
+
+def sample_hppo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """Optuna sampler for HPPO: RL Zoo's PPO search space, plus the choice of a shared or separate actor encoder.
+
+    :param trial: the Optuna trial
+    :param n_actions: unused
+    :param n_envs: unused (the minibatch, at most 256, never exceeds the rollout of at least 256 steps per env)
+    :param additional_args: unused
+    :return: keyword arguments of :class:`~sb3_hybrid.HPPO`
+    """
+    sampled = {
+        # a rollout of at least 256 steps per env, so that every minibatch size (at most 256) fits in it
+        "n_steps_pow": trial.suggest_int("n_steps_pow", 8, 11),
+        "batch_size_pow": trial.suggest_int("batch_size_pow", 4, 8),
+        "one_minus_gamma": trial.suggest_float("one_minus_gamma", 0.0001, 0.1, log=True),
+        "one_minus_gae_lambda": trial.suggest_float("one_minus_gae_lambda", 0.001, 0.2, log=True),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-8, 0.1, log=True),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+        "n_epochs": trial.suggest_categorical("n_epochs", [5, 10, 20]),
+        "max_grad_norm": trial.suggest_categorical("max_grad_norm", [0.3, 0.5, 1.0, 5.0]),
+        "net_arch": trial.suggest_categorical("net_arch", list(HPPO_NET_ARCHS)),
+        "activation_fn": trial.suggest_categorical("activation_fn", list(ACTIVATIONS)),
+        "share_encoder": trial.suggest_categorical("share_encoder", [True, False]),
+    }
+    return convert_hppo_params(sampled)
+
+
+SAMPLERS = {
+    "tsmpdqn": sample_tsmpdqn_params,
+    "mpdqn": sample_mpdqn_params,
+    "pdqn": sample_mpdqn_params,
+    "hppo": sample_hppo_params,
+}
+
+#: the converter of each sampler's raw trial parameters (RL Zoo's ``HYPERPARAMS_CONVERTER``)
+CONVERTERS = {**dict.fromkeys(OFF_POLICY_ALGORITHMS, convert_hybrid_params), "hppo": convert_hppo_params}
 
 
 def register_algorithms(utils_module: ModuleType) -> None:
@@ -163,7 +247,7 @@ def register_samplers(hyperparams_opt_module: ModuleType) -> None:
     :param hyperparams_opt_module: the module ``rl_zoo3.hyperparams_opt``
     """
     hyperparams_opt_module.HYPERPARAMS_SAMPLER.update(SAMPLERS)
-    hyperparams_opt_module.HYPERPARAMS_CONVERTER.update(dict.fromkeys(SAMPLERS, convert_hybrid_params))
+    hyperparams_opt_module.HYPERPARAMS_CONVERTER.update(CONVERTERS)
 
 
 def patch_experiment_manager(exp_manager_module: ModuleType) -> None:

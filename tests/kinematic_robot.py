@@ -78,3 +78,27 @@ class KinematicRobot(Robot):
 def make_kinematic_robot(**kwargs) -> KinematicRobot:
     """Factory for ``peg-robot-server --robot kinematic_robot:make_kinematic_robot``."""
     return KinematicRobot(**kwargs)
+
+
+class LoggingKinematicRobot(KinematicRobot):
+    """A KinematicRobot that appends ``stop`` and ``close`` to a file as they happen (for a server process's exit)."""
+
+    def __init__(self, log: str, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.log = log
+
+    def _note(self, word: str) -> None:
+        with open(self.log, "a") as handle:
+            handle.write(word + "\n")
+
+    def stop(self) -> ToolState:
+        self._note("stop")
+        return super().stop()
+
+    def close(self) -> None:
+        self._note("close")
+
+
+def make_logging_robot(log: str, **kwargs) -> LoggingKinematicRobot:
+    """Factory for ``peg-robot-server --robot kinematic_robot:make_logging_robot --robot-arg log=PATH``."""
+    return LoggingKinematicRobot(log, **kwargs)

@@ -29,7 +29,7 @@ import numpy as np
 import peg_envs
 
 FIXTURE_DIR = Path(__file__).parent / "fixtures"
-#: the first fixture, recorded before the env refactor of issue 15 (its CPU kind: that of the CI runs then)
+#: the first fixture (its kind of CPU: that of the CI machines)
 FIXTURE = FIXTURE_DIR / "peg_trajectories.npz"
 SEEDS = (3, 11)
 STEPS = 30

@@ -5,19 +5,28 @@ from __future__ import annotations
 import contextlib
 import os
 import selectors
+import signal
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
 
 
+def _terminal_signals() -> None:
+    """In the child: the dispositions of a server started from a terminal. A test run started in the background (or
+    under nohup) ignores SIGINT, SIGQUIT or SIGHUP, and the server keeps a signal ignored at start ignored."""
+    for name in ("SIGHUP", "SIGINT", "SIGQUIT"):
+        signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
 @contextlib.contextmanager
-def server_process(*args: str, env: dict[str, str] | None = None, start_timeout: float = 30.0) -> Iterator[tuple]:
+def server_process(*args: str, env: dict[str, str] | None = None, start_timeout: float = 30.0,
+                   preexec_fn: Callable[[], None] | None = _terminal_signals) -> Iterator[tuple]:
     """Yield ``(process, "127.0.0.1:port")`` of a server started with ``--port 0`` and ``args``.
 
     The server's stderr goes to a temporary file, ``process.stderr_path``, rather than a pipe: a pipe nobody
@@ -33,6 +42,7 @@ def server_process(*args: str, env: dict[str, str] | None = None, start_timeout:
                 stderr=stderr,
                 text=True,
                 env={**os.environ, **(env or {}), "PYTHONPATH": path},
+                preexec_fn=preexec_fn,
             )
         process.stderr_path = stderr_path  # type: ignore[attr-defined]
         try:

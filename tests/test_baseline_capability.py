@@ -1,7 +1,7 @@
 """The baselines can solve the task: scripted policies that know the true hole pose and act only through each
 baseline's action interface (the discrete-primitive table, the velocity twist) insert the peg.
 
-The rates over 200 seeds are in docs/peg_envs.md ("Baselines"); here a handful of seeds keeps the suite fast.
+The rates over 200 seeds are in docs/envs/baselines.md; here a handful of seeds keeps the suite fast.
 """
 
 from __future__ import annotations

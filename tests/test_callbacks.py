@@ -67,7 +67,7 @@ def test_atomic_checkpoint_never_leaves_a_partial_file(tmp_path):
 
 
 def test_weights_only_recipe_of_the_security_docs(tmp_path):
-    # docs/real_robot.md, "Security": a model zip is code (pickle); a robot cell can take weights alone.
+    # docs/guide/real_robot.md, "Security": a model zip is code (pickle); a robot cell can take weights alone.
     import numpy as np
     import torch
 

@@ -22,6 +22,7 @@ EXAMPLES = [
     ("custom_env_zoo.py", ["--quick"], ["rl_zoo3 train --algo tsmpdqn --env HybridPoint-v0", "Mean reward"]),
     ("sim_to_real.py", ["--quick"], ["safety limits on) at 127.0.0.1:", "episode 0 (seed 0)", "PegReal-v0 on the twin: "]),
     ("record_video.py", ["--quick"], ["frames at 1.67 fps (robot time)", ".mp4"]),
+    ("masked_peg.py", ["--quick"], ["without the mask", "with the mask   : trained 200", "0 insertions before contact"]),
 ]
 
 

@@ -16,10 +16,9 @@ from peg_envs.geometry import (
     SHAPES,
     SQUARE,
     PegShape,
-    hole_geoms_xml,
-    peg_mesh_xml,
     resolve_shape,
 )
+from peg_envs.scenes.polygon import hole_geoms_xml, peg_mesh_xml
 
 
 def test_resolve_shape_names_overrides_and_errors():

@@ -1,5 +1,5 @@
 """Non-finite driver readings in the controller and the envs, validated env constructors, and unstable
-simulations reported as unstable (issue 14)."""
+simulations reported as unstable."""
 
 import math
 

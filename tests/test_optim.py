@@ -1,10 +1,11 @@
 import pytest
 import torch as th
 
-import sb3_hybrid.tsmpdqn.tsmpdqn as tsmpdqn_module
 from sb3_hybrid import TSMPDQN
+from sb3_hybrid.common import fastpath
 from sb3_hybrid.common.envs import HybridReachEnv
-from sb3_hybrid.common.optim import step_optimizer, zero_grad
+from sb3_hybrid.common.fastpath import optimizer_step as step_optimizer
+from sb3_hybrid.common.fastpath import zero_grad
 
 
 def _network() -> th.nn.Module:
@@ -83,7 +84,7 @@ def test_step_optimizer_takes_one_kernel_call_for_a_fused_adam(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "case", ["not_fused", "amsgrad", "missing_gradient", "first_step", "hook", "scheduler", "sgd", "tensor_lr"]
+    "case", ["not_fused", "amsgrad", "missing_gradient", "first_step", "hook", "scheduler", "sgd", "tensor_lr", "fastpath_off"]
 )
 def test_step_optimizer_falls_back_to_torchs_step(case, monkeypatch):
     kwargs = {"not_fused": {}, "amsgrad": {"fused": True, "amsgrad": True}}.get(case, {"fused": True})
@@ -105,6 +106,8 @@ def test_step_optimizer_falls_back_to_torchs_step(case, monkeypatch):
         optimizer.register_step_post_hook(lambda *args: None)
     if case == "scheduler":
         th.optim.lr_scheduler.StepLR(optimizer, step_size=10)
+    if case == "fastpath_off":
+        monkeypatch.setattr(fastpath, "_enabled", False)
     if case == "scheduler":  # its wrapper of the instance's step records the call
         step_optimizer(optimizer)
         assert optimizer._opt_called  # type: ignore[attr-defined]
@@ -139,8 +142,8 @@ def test_tsmpdqn_trains_through_the_kernel_call_as_through_torchs_step(monkeypat
         return [p.detach().clone() for p in model.policy.parameters()] + moments
 
     with monkeypatch.context() as patch:
-        patch.setattr(tsmpdqn_module, "step_optimizer", lambda optimizer: optimizer.step())
-        patch.setattr(tsmpdqn_module, "zero_grad", lambda optimizer: optimizer.zero_grad())
+        patch.setattr(fastpath, "optimizer_step", lambda optimizer: optimizer.step())
+        patch.setattr(fastpath, "zero_grad", lambda optimizer: optimizer.zero_grad())
         torchs = trained()
     torch_step = th.optim.Adam.step
     calls = [0]

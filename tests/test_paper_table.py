@@ -1,14 +1,19 @@
-"""benchmarks/paper_table.py on tiny budgets: CSV layout, resuming, --dry-run, --only, the report, fine-tune cells."""
+"""The paper table (benchmarks.experiments, run as benchmarks/paper_table.py) on tiny budgets: CSV layout, resuming,
+--dry-run, --only, the report, fine-tune cells."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from benchmarks import baseline_pilots, failure_modes
+from benchmarks.experiments import cells, cli, evaluate, figure, plan, schedule, store, zoo
+from benchmarks.experiments.cells import METHODS, Cell, Settings
+from benchmarks.experiments.curves import curve_points, robot_time_to
 
 REPO = Path(__file__).resolve().parent.parent
 SCRIPT = REPO / "benchmarks" / "paper_table.py"
@@ -16,17 +21,6 @@ TINY = ["--budget", "200", "--trials", "2", "--curve-interval", "100", "--curve-
         "--ft-actor-steps", "60", "--ft-critic-steps", "60", "--jobs", "1"]
 CELL = ["--only", "method=tsmpdqn,horizon=10,seed=0"]
 
-
-def _load_module():
-    spec = importlib.util.spec_from_file_location("paper_table", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["paper_table"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-pt = _load_module()
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -51,7 +45,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.
 def test_training_cell_writes_rows_model_curves_and_report(trained):
     results, _ = trained
     columns, rows = _rows(results / "paper_table.csv")
-    assert columns == list(pt.TABLE_COLUMNS)
+    assert columns == list(cells.TABLE_COLUMNS)
     assert [(r["eval_env"], r["strategy"]) for r in rows] == [
         ("PegSquare-v0", "scratch"), ("PegTriangle-v0", "direct"), ("PegPentagon-v0", "direct")]
     for row in rows:
@@ -71,7 +65,7 @@ def test_training_cell_writes_rows_model_curves_and_report(trained):
     assert not [p for p in results.rglob("*") if ".tmp-" in p.name]  # temporary names were all renamed
 
     curve_columns, curve = _rows(results / "learning_curves.csv")
-    assert curve_columns == list(pt.CURVE_COLUMNS)
+    assert curve_columns == list(cells.CURVE_COLUMNS)
     assert [int(r["train_primitives"]) for r in curve] == [0, 100, 200]
     assert float(curve[-1]["robot_time"]) > float(curve[1]["robot_time"]) > 0.0  # summed info["duration"]
 
@@ -102,8 +96,8 @@ def test_cell_finished_by_another_process_after_this_ones_plan_is_not_run_again(
     before = (results / "paper_table.csv").read_bytes()
     log = results / "logs" / "tsmpdqn_H10_seed0.log"
     log_before = log.read_bytes()
-    settings = pt.Settings(results, 200, 2, 100, 1, 100, 100)
-    assert pt.run_cell(pt.Cell("tsmpdqn", 10, 0), settings) == ("skipped", "finished in another process")
+    settings = Settings(results, 200, 2, 100, 1, 100, 100)
+    assert schedule.run_cell(Cell("tsmpdqn", 10, 0), settings) == ("skipped", "finished in another process")
     assert (results / "paper_table.csv").read_bytes() == before and log.read_bytes() == log_before
 
 
@@ -119,38 +113,142 @@ def test_dry_run_prints_plan_and_trains_nothing(tmp_path):
 
 
 def test_only_selection():
-    names = {c.name for c in pt.select_cells(["method=tsmpdqn,horizon=20,strategy=scratch"])}
+    names = {c.name for c in cells.select_cells(["method=tsmpdqn,horizon=20,strategy=scratch"])}
     assert names == {f"tsmpdqn_H20_seed{s}" for s in range(5)}
-    assert len(pt.select_cells(["horizon=20"])) == 4 * 5 + 20  # the paper's H = 20 cells, not tsmpdqn_scaled
-    assert {c.method for c in pt.select_cells(["method=tsmpdqn_scaled"])} == {"tsmpdqn_scaled"}
-    assert {c.name for c in pt.select_cells(["*_seed3_ft_*"])} == {
+    assert len(cells.select_cells(["horizon=20"])) == 4 * 5 + 20  # the paper's H = 20 cells, not tsmpdqn_scaled
+    assert {c.method for c in cells.select_cells(["method=tsmpdqn_scaled"])} == {"tsmpdqn_scaled"}
+    # the extra methods, each only when named
+    for method in ("tsmpdqn_shaped", "mpdqn_shaped", "discrete_shaped", "continuous_unshaped"):
+        assert {c.name for c in cells.select_cells([f"method={method}"])} == {f"{method}_H20_seed{s}" for s in range(5)}
+    assert {c.name for c in cells.select_cells(["method=continuous_unshaped_4x"])} == {
+        "continuous_unshaped_4x_H20_seed0", "continuous_unshaped_4x_H20_seed1"}
+    ablation = {c.name for c in cells.select_cells(["method=tsmpdqn_file_schedule"])}
+    assert ablation == {c.name.replace("tsmpdqn_", "tsmpdqn_file_schedule_", 1)
+                        for c in cells.select_cells(["method=tsmpdqn"])}
+    assert len(ablation) == 10 + 10
+    assert {c.name for c in cells.select_cells(["*_seed3_ft_*"])} == {
         f"{m}_H20_seed3_ft_{s}" for m in ("tsmpdqn", "mpdqn") for s in ("triangle", "pentagon")}
     with pytest.raises(ValueError, match="key=value"):
-        pt.select_cells(["algo=tsmpdqn"])
+        cells.select_cells(["algo=tsmpdqn"])
     with pytest.raises(ValueError, match="selects no cell"):
-        pt.select_cells(["method=continuous,horizon=10"])
+        cells.select_cells(["method=continuous,horizon=10"])
     bad = _run("--dry-run", "--only", "colour=red")
     assert bad.returncode == 2 and "key=value" in bad.stderr
     assert _run("--budget", "0", "--dry-run").returncode == 2
 
 
+def test_equal_information_methods_and_the_continued_cells():
+    information = {m.name: m.information for m in METHODS.values()}
+    for _label, own, shaped in cells.HEADLINE:
+        assert information[own] == "env_reward" and information[shaped] == "shaped"
+        assert METHODS[own].zoo_algo == METHODS[shaped].zoo_algo and METHODS[own].env_template == METHODS[shaped].env_template
+        assert METHODS[shaped].horizons == METHODS[own].horizons[-1:] == (20,)
+    # a continued cell starts from its source's model, is planned after it, and keeps the CSV's columns
+    long = Cell("continuous_unshaped_4x", 20, 1)
+    assert long.source == "continuous_unshaped_H20_seed1" and long.spec.budget_factor == 4
+    assert Cell("continuous_unshaped", 20, 1).source is None and Cell("tsmpdqn", 20, 0, "fine_tune", "triangle").source
+    assert cells.continued_seeds("continuous_unshaped") == {0, 1} and cells.continued_seeds("continuous") == set()
+    settings = Settings(Path("/nonexistent"), 30_000, 100, 2_500, 20, 2_500, 7_500)
+    assert plan.cell_status(long, settings, set(), set(), "") == "needs-source"
+    assert plan.cell_status(long, settings, set(), {"continuous_unshaped_H20_seed1"}, "") == "todo"
+    source = plan.estimate_seconds(Cell("continuous_unshaped", 20, 1), settings)
+    assert plan.estimate_seconds(long, settings) == pytest.approx(3 * source, rel=0.05)  # trains 3 budgets more
+
+
+def _wrappers(setup, env_id: str) -> tuple[list[tuple[str, dict[str, float]]], float, dict]:
+    """(wrapper classes with their reward settings, outermost first; the reward to go's discount; env_kwargs)."""
+    venv = zoo.make_venv(setup, env_id, 1, 0, evaluation=True)
+    env, names = venv.envs[0], []
+    while hasattr(env, "env"):
+        settings = {k: getattr(env, k) for k in ("scale", "gamma") if hasattr(env, k)}
+        if type(env).__name__ != "Monitor":
+            names.append((type(env).__name__, settings))
+        env = env.env
+    discount = env.unwrapped.task.reward_to_go_discount
+    venv.close()
+    return names, discount, setup.env_kwargs
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Constructor arguments equal (schedules, which RL Zoo builds anew each time, by their repr)."""
+    return a.keys() == b.keys() and all(repr(a[k]) == repr(b[k]) for k in a)
+
+
+def test_shaped_methods_get_exactly_continuouss_potential_scale_and_discount():
+    import yaml
+
+    settings = Settings(Path("/nonexistent"), 30_000, 1, 1, 1, 1, 1)
+    raw = yaml.safe_load((REPO / "hyperparams" / "sac.yml").read_text())["PegSquareVelocity-v0"]
+    continuous, continuous_discount, _ = _wrappers(zoo.zoo_setup(METHODS["continuous"], 20, settings),
+                                                   "PegSquareVelocity-v0")
+    reward_wrappers = [(n, s) for n, s in continuous if n in ("ScaleReward", "PotentialShaping")]
+    # as sac.yml lists them, RL Zoo's order: the first listed innermost
+    listed = [next(iter(w)).rsplit(".", 1)[1] for w in raw["env_wrapper"]]
+    assert [n for n, _ in reward_wrappers] == listed[::-1]
+    assert dict(reward_wrappers) == {"ScaleReward": {"scale": 0.001}, "PotentialShaping": {"scale": 1.0, "gamma": 1.0}}
+    assert continuous_discount == raw["env_kwargs"]["reward_to_go_discount"] == 0.95
+    for shaped, own in (("tsmpdqn_shaped", "tsmpdqn"), ("mpdqn_shaped", "mpdqn"), ("discrete_shaped", "discrete")):
+        spec = METHODS[shaped]
+        setup = zoo.zoo_setup(spec, 20, settings)
+        own_setup = zoo.zoo_setup(METHODS[own], 20, settings)
+        for shape in cells.SHAPES:  # the direct transfer sees the same reward settings
+            names, discount, env_kwargs = _wrappers(setup, spec.env_id(shape))
+            assert [w for w in names if w[0] in ("ScaleReward", "PotentialShaping")] == reward_wrappers
+            assert discount == continuous_discount
+        # nothing else of the method's file changes
+        assert env_kwargs == {**own_setup.env_kwargs, "reward_to_go_discount": continuous_discount}
+        assert _same(setup.hyperparams, own_setup.hyperparams)
+        own_names, own_discount, _ = _wrappers(own_setup, spec.env_id("square"))
+        assert not [n for n, _ in own_names if n in ("ScaleReward", "PotentialShaping")] and own_discount == 1.0
+    # Continuous on the env's reward: no reward wrapper, the reward to go as the primitive methods' envs have it
+    for method in ("continuous_unshaped", "continuous_unshaped_4x"):
+        setup = zoo.zoo_setup(METHODS[method], 20, settings)
+        names, discount, env_kwargs = _wrappers(setup, "PegSquareVelocity-v0")
+        assert not [n for n, _ in names if n in ("ScaleReward", "PotentialShaping")]
+        assert discount == _wrappers(zoo.zoo_setup(METHODS["tsmpdqn"], 20, settings), "PegSquare-v0")[1] == 1.0
+        assert "reward_to_go_discount" not in env_kwargs and env_kwargs["rotation_axes"] == raw["env_kwargs"]["rotation_axes"]
+        assert _same(setup.hyperparams, zoo.zoo_setup(METHODS["continuous"], 20, settings).hyperparams)
+
+
+def test_headline_shows_pending_cells_and_orders_the_rest(tmp_path):
+    from benchmarks.experiments import report
+
+    def rows(method: str, env: str, rates: list[float]) -> list[dict[str, str]]:
+        return [{"method": method, "horizon": "20", "seed": str(s), "train_env": env, "eval_env": env,
+                 "strategy": "scratch", "trials": "100", "success_rate": str(r), "mean_primitives": "5",
+                 "train_primitives": "30000", "wall_s": "1"} for s, r in enumerate(rates)]
+
+    table = rows("mpdqn", "PegSquare-v0", [0.9, 0.8]) + rows("mpdqn_shaped", "PegSquare-v0", [1.0, 1.0]) + \
+        rows("continuous", "PegSquareVelocity-v0", [0.5]) + rows("discrete", "PegSquareDiscrete-v0", [0.95])
+    settings = Settings(tmp_path, 30_000, 100, 2_500, 20, 2_500, 7_500)
+    text = report.render(settings, table, [])
+    head = text.split("**Protocol")[0]
+    assert "| MP-DQN | 85.0 ± 7.1 (2 of 5 seeds) | pending | pending | 100.0 ± 0.0 (2 of 5 seeds) |" in head
+    assert "| TS-MP-DQN | pending | pending | pending | pending | pending | pending |" in head
+    assert ("On the env's reward, by success on the square: Discrete 95.0% (1 seeds) > MP-DQN 85.0% (2 seeds); "
+            "pending: TS-MP-DQN, Continuous.") in head
+    assert "With shaping, by success on the square: MP-DQN 100.0% (2 seeds) > Continuous 50.0% (1 seeds)" in head
+    assert "MP-DQN +15.0" in head and "TS-MP-DQN pending" in head
+    assert "| Continuous, env reward, 4x budget | 0 | pending | pending | pending |" in head
+
+
 def test_fine_tune_cells_pending_without_fine_tune(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(pt, "load_fine_tune", lambda: (None, "sb3_hybrid.fine_tune is not importable yet (test)"))
-    assert pt.main(["--dry-run", "--results-dir", str(tmp_path), "--only", "strategy=fine_tune"]) == 0
+    monkeypatch.setattr(zoo, "load_fine_tune", lambda: (None, "sb3_hybrid.fine_tune is not importable yet (test)"))
+    assert cli.main(["--dry-run", "--results-dir", str(tmp_path), "--only", "strategy=fine_tune"]) == 0
     out = capsys.readouterr().out
     assert "PENDING: sb3_hybrid.fine_tune is not importable yet (test)" in out
     assert "tsmpdqn_H20_seed0_ft_triangle" in out and "20 pending" in out
 
 
 def test_zoo_files_are_read_as_rl_zoo_reads_them():
-    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+    settings = Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
                            ft_actor_steps=1, ft_critic_steps=1)
     import yaml
     from torch import nn
 
     # whatever dqn.yml says (it may be retuned): strings are eval'd as RL Zoo does, the rest passed as written
     raw = yaml.safe_load((REPO / "hyperparams" / "dqn.yml").read_text())["PegSquareDiscrete-v0"]
-    discrete = pt.zoo_setup(pt.METHODS["discrete"], 10, settings)
+    discrete = zoo.zoo_setup(METHODS["discrete"], 10, settings)
     for key in ("policy_kwargs",):
         if isinstance(raw.get(key), str):
             assert discrete.hyperparams[key] == eval(raw[key], {"nn": nn})
@@ -158,28 +256,35 @@ def test_zoo_files_are_read_as_rl_zoo_reads_them():
         assert discrete.monitor_kwargs == eval(raw["monitor_kwargs"])
     assert "n_timesteps" not in discrete.hyperparams and "env_kwargs" not in discrete.hyperparams
     assert discrete.env_kwargs == {**(raw.get("env_kwargs") or {}), "max_primitives": 10}
-    velocity = pt.zoo_setup(pt.METHODS["continuous"], 20, settings)
+    velocity = zoo.zoo_setup(METHODS["continuous"], 20, settings)
     assert velocity.algo_class.__name__ == "SAC" and velocity.env_kwargs["max_primitives"] == 20
-    scaled = pt.zoo_setup(pt.METHODS["tsmpdqn_scaled"], 20, settings)
-    shipped = pt.zoo_setup(pt.METHODS["tsmpdqn"], 20, settings)
+    scaled = zoo.zoo_setup(METHODS["tsmpdqn_scaled"], 20, settings)
+    shipped = zoo.zoo_setup(METHODS["tsmpdqn"], 20, settings)
+    file_schedule = zoo.zoo_setup(METHODS["tsmpdqn_file_schedule"], 20, settings)
     assert scaled.hyperparams["policy_noise_decay_episodes"] == 30_000 // 20
-    assert shipped.hyperparams["policy_noise_decay_episodes"] == shipped.saved_hyperparams["policy_noise_decay_episodes"]
+    # the file as it ships: whatever it says, as RL Zoo reads it (no absolute schedule since the fraction came)
+    raw_tsmpdqn = yaml.safe_load((REPO / "hyperparams" / "tsmpdqn.yml").read_text())["PegSquare-v0"]
+    assert shipped.hyperparams.get("policy_noise_decay_episodes") == raw_tsmpdqn.get("policy_noise_decay_episodes")
+    assert "policy_noise_decay_episodes" not in raw_tsmpdqn and raw_tsmpdqn["policy_noise_decay_fraction"] == 1.0
+    # the ablation: the file with the absolute 10,000 episodes it had before, and nothing else changed
+    assert _same(file_schedule.hyperparams, {**shipped.hyperparams, "policy_noise_decay_episodes": 10_000})
+    assert file_schedule.env_kwargs == shipped.env_kwargs
     # the continuous budget is the same robot time: steps x step duration = primitives x mean primitive duration
-    steps = settings.steps(pt.METHODS["continuous"], 30_000)
-    assert steps * pt.velocity_step_duration() == pytest.approx(30_000 * pt.PRIMITIVE_DURATION_S, rel=1e-3)
+    steps = settings.steps(METHODS["continuous"], 30_000)
+    assert steps * cells.velocity_step_duration() == pytest.approx(30_000 * cells.PRIMITIVE_DURATION_S, rel=1e-3)
 
 
 def test_continuous_cells_train_and_transfer_through_sac_yml_env_kwargs_and_wrappers():
     import yaml
 
-    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+    settings = Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
                            ft_actor_steps=1, ft_critic_steps=1)
     raw = yaml.safe_load((REPO / "hyperparams" / "sac.yml").read_text())["PegSquareVelocity-v0"]
     wrappers = [next(iter(w)).rsplit(".", 1)[1] for w in raw.get("env_wrapper") or []]
     axes = (raw.get("env_kwargs") or {}).get("rotation_axes", "xyz")
-    setup = pt.zoo_setup(pt.METHODS["continuous"], 20, settings)
+    setup = zoo.zoo_setup(METHODS["continuous"], 20, settings)
     for shape in ("square", "triangle"):  # the direct transfer's env must take the square model's actions
-        venv = pt.make_venv(setup, pt.METHODS["continuous"].env_id(shape), 1, 0, evaluation=True)
+        venv = zoo.make_venv(setup, METHODS["continuous"].env_id(shape), 1, 0, evaluation=True)
         assert venv.action_space.shape == (3 + len(axes),)
         env, names = venv.envs[0], []
         while hasattr(env, "env"):
@@ -204,12 +309,12 @@ def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
         model.learn(actor_steps + critic_steps)
         return model
 
-    monkeypatch.setattr(pt, "load_fine_tune", lambda: (fake_fine_tune, ""))
-    monkeypatch.setattr(pt, "_set_one_thread", lambda: None)  # leave this test process's torch threads alone
-    monkeypatch.setattr(pt, "TRANSFER_HORIZON", 10)  # fine-tune the H = 10 model the fixture trained
-    monkeypatch.setattr(pt, "SEEDS", (0,))
+    monkeypatch.setattr(zoo, "load_fine_tune", lambda: (fake_fine_tune, ""))
+    monkeypatch.setattr(zoo, "set_one_thread", lambda: None)  # leave this test process's torch threads alone
+    monkeypatch.setattr(cells, "TRANSFER_HORIZON", 10)  # fine-tune the H = 10 model the fixture trained
+    monkeypatch.setattr(cells, "SEEDS", (0,))
     argv = [*TINY, "--results-dir", str(results)]
-    assert pt.main([*argv, "--only", "tsmpdqn_H10_seed0_ft_triangle"]) == 0
+    assert cli.main([*argv, "--only", "tsmpdqn_H10_seed0_ft_triangle"]) == 0
     assert calls == [(60, 60, True, "PegTriangle-v0")]
     _, rows = _rows(results / "paper_table.csv")
     tuned = [r for r in rows if r["strategy"] == "fine_tune"]
@@ -218,7 +323,7 @@ def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
     assert (results / "models" / "tsmpdqn_H10_seed0_ft_triangle.zip").is_file()
     assert len(rows) == 4  # the fixture's three rows are kept
 
-    run_trials = pt.run_trials
+    run_trials = evaluate.run_trials
     evaluations = []
 
     def dies_after_the_square(*args, **kwargs):
@@ -228,15 +333,15 @@ def test_fine_tune_cell_and_interrupted_cell(trained, tmp_path, monkeypatch):
             raise RuntimeError("killed in the evaluation")
         return run_trials(*args, **kwargs)
 
-    monkeypatch.setattr(pt, "run_trials", dies_after_the_square)
-    assert pt.main([*argv, "--only", "method=mpdqn,horizon=10,seed=0"]) == 1
+    monkeypatch.setattr(evaluate, "run_trials", dies_after_the_square)
+    assert cli.main([*argv, "--only", "method=mpdqn,horizon=10,seed=0"]) == 1
     _, after = _rows(results / "paper_table.csv")
     assert after == rows  # no row of the dead cell, not even the square's, nor a curve of it
     assert {r["method"] for r in _rows(results / "learning_curves.csv")[1]} == {"tsmpdqn"}
-    cell = pt.Cell("mpdqn", 10, 0)
-    settings = pt.Settings(results, 200, 2, 100, 1, 60, 60)
-    done_keys = {pt._table_key(r) for r in after}
-    assert pt.cell_status(cell, settings, done_keys, set(), "") == "todo"  # a rerun trains it again
+    cell = Cell("mpdqn", 10, 0)
+    settings = Settings(results, 200, 2, 100, 1, 60, 60)
+    done_keys = {store.table_key(r) for r in after}
+    assert plan.cell_status(cell, settings, done_keys, set(), "") == "todo"  # a rerun trains it again
     assert "killed in the evaluation" in (results / "logs" / "mpdqn_H10_seed0.log").read_text()
     assert not [p for p in results.rglob("*") if ".tmp-" in p.name]
 
@@ -260,31 +365,26 @@ def test_pilot_report_draws_one_panel_per_method_and_horizon(tmp_path):
 
 
 def test_committed_model_reproduces_its_csv_row():
-    """Issue 11's check: a committed model, re-evaluated on its seeded trials, gives its CSV row's success."""
-    settings = pt.Settings(pt.DEFAULT_RESULTS, 30_000, 100, 2_500, 20, 2_500, 7_500)
+    """A committed model, re-evaluated on its seeded trials, gives its CSV row's success."""
+    settings = Settings(cells.DEFAULT_RESULTS, 30_000, 100, 2_500, 20, 2_500, 7_500)
     # the committed fine-tune row nearest 50%: at 0% or 100% a model or env mismatch would mostly go unseen
-    rows = [r for r in pt.read_csv(settings.table_csv) if r["strategy"] == "fine_tune"]
+    rows = [r for r in store.read_csv(settings.table_csv) if r["strategy"] == "fine_tune"]
     assert rows, "results/paper_table.csv has no fine-tune rows"
     row = min(rows, key=lambda r: abs(float(r["success_rate"]) - 0.5))
-    cell = pt.Cell(row["method"], int(row["horizon"]), int(row["seed"]), "fine_tune",
-                   next(s for s in pt.SHAPES if pt.METHODS[row["method"]].env_id(s) == row["eval_env"]))
+    cell = Cell(row["method"], int(row["horizon"]), int(row["seed"]), "fine_tune",
+                   next(s for s in cells.SHAPES if METHODS[row["method"]].env_id(s) == row["eval_env"]))
     assert (settings.models_dir / f"{cell.name}.zip").is_file(), f"results/models/{cell.name}.zip is not committed"
-    (checked,) = pt.reevaluate([cell], settings)
+    (checked,) = evaluate.reevaluate([cell], settings)
     assert checked["trials"] == int(row["trials"]) and checked["csv"] == float(row["success_rate"])
     assert checked["agrees"], checked
 
 
 def test_failure_modes_tells_a_stall_from_a_moving_failure():
-    """benchmarks/failure_modes.py: a zero-force insertion ends at once and repeats (a stall); a translation
+    """benchmarks.failure_modes: a zero-force insertion ends at once and repeats (a stall); a translation
     that runs its full travel every time fails by running out of primitives (truncated)."""
     import gymnasium as gym
     import numpy as np
     from stable_baselines3.common.vec_env import DummyVecEnv
-
-    spec = importlib.util.spec_from_file_location("failure_modes", REPO / "benchmarks" / "failure_modes.py")
-    assert spec is not None and spec.loader is not None
-    failure_modes = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(failure_modes)
 
     class Constant:
         def __init__(self, k: int, x: list[float]) -> None:
@@ -321,35 +421,32 @@ def test_robot_time_curves_average_seeds_and_find_the_first_point_at_a_threshold
               row("tsmpdqn", 0, 100, 150.0, 0.6), row("tsmpdqn", 1, 100, 250.0, 0.2),
               row("tsmpdqn", 0, 200, 300.0, 1.0), row("tsmpdqn", 1, 200, 500.0, 0.8),
               row("tsmpdqn", 0, 100, 9e9, 0.0, horizon=10), row("mpdqn", 0, 100, 9e9, 1.0)]
-    points = pt.curve_points(curves, "tsmpdqn")
+    points = curve_points(curves, "tsmpdqn")
     assert [p["x"] for p in points] == [0.0, 100.0, 200.0]
     assert points[1]["robot_time"] == pytest.approx(200.0) and points[1]["mean"] == pytest.approx(0.4)
     assert points[1]["std"] == pytest.approx(0.2) and points[1]["seeds"] == 2
-    assert pt.robot_time_to(points, 0.4)["x"] == 100.0  # reaching the threshold counts
-    assert pt.robot_time_to(points, 0.5)["robot_time"] == pytest.approx(400.0)
-    assert pt.robot_time_to(points, 0.95) is None
-    settings = pt.Settings(tmp_path, 200, 2, 100, 1, 60, 60)
-    pt.write_figure(settings, curves)
+    assert robot_time_to(points, 0.4)["x"] == 100.0  # reaching the threshold counts
+    assert robot_time_to(points, 0.5)["robot_time"] == pytest.approx(400.0)
+    assert robot_time_to(points, 0.95) is None
+    settings = Settings(tmp_path, 200, 2, 100, 1, 60, 60)
+    figure.write_figure(settings, curves)
     import matplotlib.image
 
     image = matplotlib.image.imread(tmp_path / "learning_curves.png")
-    assert image.shape[1] > 2 * image.shape[0]  # two panels side by side: primitives, robot time
+    # two rows of two panels: the env's reward and shaping, each against primitives and robot time
+    assert 1.2 * image.shape[0] < image.shape[1] < 2 * image.shape[0]
 
 
 def test_sac_ablation_pilots_each_drop_one_change_of_the_shipped_file():
-    spec = REPO / "benchmarks" / "baseline_pilots.py"
-    loader = importlib.util.spec_from_file_location("baseline_pilots", spec)
-    assert loader is not None and loader.loader is not None
-    pilots = importlib.util.module_from_spec(loader)
-    loader.loader.exec_module(pilots)
-    settings = pt.Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
+    pilots = baseline_pilots
+    settings = Settings(Path("/nonexistent"), budget=30_000, trials=1, curve_interval=1, curve_episodes=1,
                            ft_actor_steps=1, ft_critic_steps=1)
-    method = pt.METHODS["continuous"]
+    method = METHODS["continuous"]
 
     def built(variant: str) -> tuple[int, float, list[str]]:
         overrides = pilots.VARIANTS["continuous"][variant]
-        setup = pt.zoo_setup(method, 20, settings, overrides=dict(overrides) or None)
-        venv = pt.make_venv(setup, method.env_id("square"), 1, 0, evaluation=True)
+        setup = zoo.zoo_setup(method, 20, settings, overrides=dict(overrides) or None)
+        venv = zoo.make_venv(setup, method.env_id("square"), 1, 0, evaluation=True)
         env, names = venv.envs[0], []
         while hasattr(env, "env"):
             names.append(type(env).__name__)
@@ -364,3 +461,36 @@ def test_sac_ablation_pilots_each_drop_one_change_of_the_shipped_file():
     assert built("shipped_undiscounted") == (shipped[0], 1.0, shipped[2])
     unshaped = built("shipped_unshaped")
     assert unshaped[:2] == shipped[:2] and "PotentialShaping" not in unshaped[2] and "ScaleReward" in unshaped[2]
+
+
+def test_continued_cell_trains_on_from_its_source_with_its_replay_buffer(tmp_path, monkeypatch):
+    """continuous_unshaped_4x: from the source's model and replay buffer to 4x the budget; its curve holds the
+    source's points, then its own, on one grid, with the robot time carried on."""
+    monkeypatch.setattr(zoo, "set_one_thread", lambda: None)
+    results = tmp_path / "results"
+    argv = ["--budget", "40", "--trials", "1", "--curve-interval", "20", "--curve-episodes", "1", "--jobs", "1",
+            "--results-dir", str(results)]
+    assert cli.main([*argv, "--only", "continuous_unshaped_4x_H20_seed0"]) == 0  # no source yet: skipped
+    assert not (results / "models" / "continuous_unshaped_4x_H20_seed0.zip").exists()
+    assert cli.main([*argv, "--only", "continuous_unshaped_H20_seed0", "continuous_unshaped_4x_H20_seed0"]) == 0
+    settings = Settings(results, 40, 1, 20, 1, 0, 0)
+    steps = settings.steps(METHODS["continuous_unshaped"], 40)
+    assert (results / "models" / "continuous_unshaped_H20_seed0.replay.pkl").is_file()
+    from stable_baselines3 import SAC
+
+    model = SAC.load(results / "models" / "continuous_unshaped_4x_H20_seed0.zip", device="cpu")
+    assert model.num_timesteps == 4 * steps
+    _, rows = _rows(results / "paper_table.csv")
+    assert sorted((r["method"], r["train_primitives"]) for r in rows if r["strategy"] == "scratch") == [
+        ("continuous_unshaped", str(steps)), ("continuous_unshaped_4x", str(4 * steps))]
+    assert len(rows) == 6
+    _, curve = _rows(results / "learning_curves.csv")
+    source = [r for r in curve if r["method"] == "continuous_unshaped"]
+    long = [r for r in curve if r["method"] == "continuous_unshaped_4x"]
+    interval = settings.steps(METHODS["continuous_unshaped"], 20)
+    assert [int(r["train_primitives"]) for r in source] == list(range(0, steps + 1, interval))
+    assert [int(r["train_primitives"]) for r in long] == list(range(0, 4 * steps + 1, interval))
+    assert [r for r in long if int(r["train_primitives"]) < steps] == [
+        {**r, "method": "continuous_unshaped_4x"} for r in source if int(r["train_primitives"]) < steps]
+    times = [float(r["robot_time"]) for r in long]
+    assert times == sorted(times) and times[-1] > float(source[-1]["robot_time"])

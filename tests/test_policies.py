@@ -5,9 +5,10 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
+from sb3_hybrid.common import fastpath
 from sb3_hybrid.common.envs import HybridBanditEnv, HybridReachEnv
-from sb3_hybrid.common.policies import MultiPassQEnsemble, ParameterActor, _is_plain_mlp
 from sb3_hybrid.common.spaces import hybrid_action_layout
+from sb3_hybrid.tsmpdqn.policies import MultiPassQEnsemble, ParameterActor
 
 SPACE = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (9,), dtype=np.float32)))
 LAYOUT = hybrid_action_layout(SPACE, (4, 4, 1))
@@ -97,13 +98,13 @@ def test_hand_written_regression_gradient_equals_autograd(multi_pass, net_arch, 
     x, k, target = th.randn(11, 9, dtype=th.float64), th.randint(0, 3, (11,)), th.randn(11, 1, dtype=th.float64)
     loss = (net.forward_taken(features, x, k) - target).square().mean(dim=(1, 2)).sum()
     expected = th.autograd.grad(loss, [*net.parameters(), features])
-    got_loss, got_mean_q, feature_grad = net.regression_backward(features, x, k, target)
+    got_loss, got_mean_q, feature_grad = fastpath.ensemble_regression_backward(net, features, x, k, target)
     th.testing.assert_close(got_loss, loss.detach())
     th.testing.assert_close(got_mean_q, net.forward_taken(features, x, k)[0].mean().detach())
     for param, want in zip(net.parameters(), expected[:-1], strict=True):
         th.testing.assert_close(param.grad, want)
     th.testing.assert_close(feature_grad, expected[-1])
-    net.regression_backward(features, x, k, target)  # a second call accumulates, as backward() does
+    fastpath.ensemble_regression_backward(net, features, x, k, target)  # a second call accumulates, as backward() does
     for param, want in zip(net.parameters(), expected[:-1], strict=True):
         th.testing.assert_close(param.grad, 2 * want)
 
@@ -116,7 +117,7 @@ def test_hand_written_actor_gradient_equals_autograd(multi_pass, net_arch, activ
     features, x = th.randn(11, 5, dtype=th.float64), th.randn(11, 9, dtype=th.float64, requires_grad=True)
     value = net(features, x, networks=1)[0].sum(dim=1).mean()
     (expected,) = th.autograd.grad(value, x)
-    got_value, got = net.q1_parameter_gradient(features, x)
+    got_value, got = fastpath.ensemble_q1_parameter_gradient(net, features, x)
     th.testing.assert_close(got_value, value.detach())
     th.testing.assert_close(got, expected)
     if multi_pass:
@@ -279,15 +280,15 @@ def test_hand_written_actor_backward_equals_autograd(net_arch, activation, squas
     obs, output_grad = th.randn(11, 5), th.randn(11, 9)
     output = actor(obs)
     expected = th.autograd.grad(output, list(actor.parameters()), output_grad)
-    got, saved = actor.forward_saving(obs)
+    got, saved = fastpath.mlp_forward_saving(actor.mu, actor.extract_features(obs, actor.features_extractor))
     # the same addmm and mm calls as autograd's: the same numbers, not merely close ones
     assert th.equal(got, output.detach())
     with th.no_grad():
         assert th.equal(actor(obs), got)  # the no-grad forward takes the same path
-    actor.backward_saved(saved, output_grad)
+    fastpath.mlp_backward_saved(actor.mu, saved, output_grad)
     for param, want in zip(actor.parameters(), expected, strict=True):
         assert th.equal(param.grad, want)
-    actor.backward_saved(saved, output_grad)  # a second call accumulates, as backward() does
+    fastpath.mlp_backward_saved(actor.mu, saved, output_grad)  # a second call accumulates, as backward() does
     for param, want in zip(actor.parameters(), expected, strict=True):
         th.testing.assert_close(param.grad, 2 * want)
 
@@ -296,8 +297,8 @@ def test_hand_written_actor_backward_leaves_a_frozen_weight_without_gradient():
     actor = _actor([16], th.nn.ReLU, True)
     first = actor.mu[0]
     first.weight.requires_grad_(False)
-    _, saved = actor.forward_saving(th.randn(4, 5))
-    actor.backward_saved(saved, th.ones(4, 9))
+    _, saved = fastpath.mlp_forward_saving(actor.mu, th.randn(4, 5))
+    fastpath.mlp_backward_saved(actor.mu, saved, th.ones(4, 9))
     assert first.weight.grad is None
     assert first.bias.grad is not None and actor.mu[2].weight.grad is not None
 
@@ -350,9 +351,13 @@ def test_an_actor_changed_after_construction_goes_through_autograd():
         th.testing.assert_close(hooked(th.ones(2, 5)), hooked.mu(th.ones(2, 5)))
 
 
-def test_only_a_plain_mlp_starting_with_a_layer_runs_the_written_out_actor_passes():
-    assert _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 4), th.nn.ReLU(), th.nn.Linear(4, 2), th.nn.Tanh()))
-    assert not _is_plain_mlp(th.nn.Sequential(th.nn.ReLU(), th.nn.Linear(3, 2)))  # would activate the input in place
-    assert not _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 2, bias=False)))
-    assert not _is_plain_mlp(th.nn.Sequential(th.nn.Linear(3, 4), th.nn.ELU(), th.nn.Linear(4, 2)))
-    assert not _is_plain_mlp(th.nn.Sequential())
+def test_the_old_module_path_of_the_policies_still_names_the_same_classes(tmp_path):
+    """Saved models pickle the policy class by module path; models saved before the move name the old one."""
+    import sb3_hybrid.common.policies as old
+    import sb3_hybrid.tsmpdqn.policies as new
+
+    for name in old.__all__:
+        assert getattr(old, name) is getattr(new, name)
+    model = TSMPDQN("MlpPolicy", HybridBanditEnv(), seed=0)
+    model.save(tmp_path / "model.zip")
+    assert TSMPDQN.load(tmp_path / "model.zip").policy_class is new.HybridPolicy

@@ -111,8 +111,8 @@ def test_connects_to_an_address_and_closes_what_it_opened():
     from peg_envs.robots.server import RobotServer
 
     robot = KinematicRobot()
-    with RobotServer(robot, port=0, token="t").start() as server:
-        env = PegRealEnv(server.address, token="t", hole_position=HOLE)
+    with RobotServer(robot, port=0, token="real-env-test-token-3a9f").start() as server:
+        env = PegRealEnv(server.address, token="real-env-test-token-3a9f", hole_position=HOLE)
         env.reset(seed=0)
         env.close()
         assert env.robot._sock is None

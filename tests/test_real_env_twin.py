@@ -13,7 +13,7 @@ from peg_envs.robots.base import RobotFault
 from peg_envs.robots.remote import RobotConnectionError
 from peg_envs.scripted import ScriptedPolicy
 
-TOKEN = "twin-token"
+TOKEN = "twin-test-token-8c1d2e"
 # JSON carries floats exactly and MuJoCo is deterministic, so the twin reproduces the sim to rounding
 # (0.0 observed); the bound leaves room for a platform's libm without hiding a real divergence.
 POSE_TOLERANCE = 1e-9  # m, and quaternion components

@@ -1,10 +1,17 @@
 """Fuzz ``peg-robot-server`` (a separate process, loopback only) with random and adversarial frames, stalled,
 slow and non-reading clients and connection churn; afterwards it must serve a good client, its memory must not
-have grown beyond :data:`MEMORY_BOUND`, and no reply may carry a traceback (issue 14).
+have grown beyond :data:`MEMORY_BOUND`, and no reply may carry a traceback.
 
 Bounded in count (:data:`FRAMES`) and time (:data:`BUDGET` seconds for the frame phase), seeded, so a failure
-replays. Measured on the 2-core development machine: 5000 frames (all answered) in 1.3-1.7 s, memory growth
-0.3 MiB, the whole test in 6-7 s.
+replays. The frames include escaped-quote strings that the depth check must scan to their end and tokens and
+strings with lone surrogates. A second test turns it around: a scripted server answers a
+:class:`~peg_envs.robots.remote.RemoteRobot` with trickled, malformed, ill-shaped and frozen-clock replies, and
+the client must raise only its documented exceptions, each request within its deadline (:data:`CLIENT_REQUESTS`,
+:data:`CLIENT_BUDGET`).
+
+Measured on the 2-core development machine: 5000 frames (all answered) in 0.8-1.7 s, memory growth 0.3-0.5 MiB,
+the server test in 6-7 s; the client test about 290 requests in its 5 s budget (the trickled replies take their
+whole deadline).
 """
 
 from __future__ import annotations
@@ -13,15 +20,17 @@ import json
 import random
 import socket
 import struct
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 from robot_server_process import server_process
 
-from peg_envs.robots.remote import RemoteRobot
+from peg_envs.robots.base import RobotFault
+from peg_envs.robots.remote import RemoteRobot, RemoteRobotError, RobotConnectionError
 
-TOKEN = "fuzz-token"
+TOKEN = "fuzz-test-token-4b7e1f"
 FRAMES = 5000
 BUDGET = 6.0  # s for the frame phase; it stops early when the budget is spent
 #: largest growth of the server's resident memory over the whole fuzz run (bytes)
@@ -63,8 +72,9 @@ def random_json(rng: random.Random, depth: int = 0):
 
 def adversarial(rng: random.Random, authenticated: bool) -> bytes:
     """One frame (header included) of a random kind."""
-    token = TOKEN if authenticated or rng.random() < 0.3 else rng.choice([None, "", "guess", 7, TOKEN + "x"])
-    kind = rng.randrange(12)
+    token = TOKEN if authenticated or rng.random() < 0.3 else rng.choice(
+        [None, "", "guess", 7, TOKEN + "x", "\ud800", TOKEN[:-1] + "\udfff"])
+    kind = rng.randrange(15)
     if kind == 0:
         return frame(bytes(rng.randrange(256) for _ in range(rng.randrange(200))))
     if kind == 1:
@@ -96,6 +106,14 @@ def adversarial(rng: random.Random, authenticated: bool) -> bytes:
                                  "args": {"twist": [0.01, 0.0, 0.0, 0.0, 0.0, 0.01]}}).encode())
     if kind == 10:
         return frame(b'{"s":"' + b"[{" * rng.randrange(2000) + b'"}')
+    if kind == 12:  # escaped quotes that the depth check must scan to their end, closed or not
+        size = rng.choice([200, 900, 6000]) if authenticated else rng.choice([200, 900])
+        body = b'\\"' * (size // 2) + rng.choice([b"", b'"'])
+        return frame(b'{"v":1,"id":9,"op":"read_state","token":"' + TOKEN.encode() + b'","s":"' + body + b"[" * 40)
+    if kind == 13:  # lone surrogates: in the JSON (escaped) and as raw bytes that are not UTF-8
+        if rng.random() < 0.5:
+            return frame(json.dumps({"v": 1, "id": 10, "op": "\ud800", "token": token, "args": {"s": "\udfff"}}).encode())
+        return frame(b'{"v":1,"id":10,"op":"hello","token":"\xed\xa0\x80","args":{}}')
     return frame(json.dumps({"v": 1, "id": 8, "op": "hello", "token": token, "args": {}}).encode())
 
 
@@ -261,3 +279,135 @@ def test_fuzz_the_robot_server():
         assert "Traceback" not in log, log[-3000:]
         print(f"fuzz: {sent} frames, {replies} replies, {closes} connections closed in {elapsed:.1f} s; "
               f"memory growth {growth / 2**20:.2f} MiB")
+
+
+# --- the client against a hostile server -----------------------------------------------------------------
+
+CLIENT_REQUESTS = 400
+CLIENT_BUDGET = 5.0  # s
+CLIENT_TIMEOUT = 0.3  # s, the client's deadline per request
+GOOD_STATE = {"position": [0.0, 0.0, 0.03], "quaternion": [1.0, 0.0, 0.0, 0.0], "linear_velocity": [0.0] * 3,
+              "angular_velocity": [0.0] * 3, "force": [0.0] * 3, "torque": [0.0] * 3, "time": 0.0, "extras": {}}
+HELLO = {"protocol": 1, "control_period": 0.005, "watchdog": 0.25, "robot": "Fake", "extensions": ["tare"]}
+
+
+def hostile_reply(rng: random.Random, request: dict, clock: list[float]) -> tuple[bytes, bool]:
+    """One reply frame for ``request`` of a random kind, and whether to trickle it a byte at a time."""
+    ok = {"v": 1, "id": request.get("id"), "ok": True}
+    if request.get("op") == "hello":
+        hello = dict(HELLO)
+        if rng.random() < 0.2:
+            hello[rng.choice(list(HELLO))] = rng.choice([0, -1, "x", None, [], 1e300, "\ud800"])
+        return frame(json.dumps({**ok, "result": hello}).encode()), False
+    kind = rng.randrange(12)
+    state = dict(GOOD_STATE)
+    if kind in (0, 1, 2):  # good, frozen, going back
+        clock[0] += (0.005, 0.0, -0.01)[kind]
+    state["time"] = clock[0]
+    if kind == 3:
+        return frame(json.dumps({**ok, "result": {"state": state}}).encode()), True
+    if kind == 4:
+        state[rng.choice(list(GOOD_STATE))] = rng.choice([[0.0], "x", None, [True] * 3, {"a": 1}, [1e308] * 4, -0.0])
+    if kind == 5:
+        return frame(json.dumps({**ok, "result": rng.choice([[], "x", None, 1, {"state": []}])}).encode()), False
+    if kind == 6:
+        return frame(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 60)))), False
+    if kind == 7:
+        return struct.pack("!I", rng.choice([2**32 - 1, 10**7])) + b"{", False
+    if kind == 8:
+        error = rng.choice([{"code": "fault", "message": "\ud800"}, {"code": "busy", "message": "x"}, "no", None,
+                            {"code": 7, "message": []}])
+        return frame(json.dumps({"v": 1, "id": request.get("id"), "ok": False, "error": error}).encode()), False
+    if kind == 9:
+        return frame(json.dumps({**ok, "id": rng.choice([None, -1, "1", True]), "result": {"state": state}}).encode()), False
+    if kind == 10:
+        return frame(b'{"v":1,"id":' + str(request.get("id")).encode() + b',"ok":true,"result":{"x":"\xed\xa0\x80"}}'), False
+    return frame(json.dumps({**ok, "result": {"state": state}}).encode()), False
+
+
+def serve_hostile(listener: socket.socket, stop: threading.Event) -> None:
+    rng = random.Random(31)
+    listener.settimeout(0.1)
+    while not stop.is_set():
+        try:
+            sock, _ = listener.accept()
+        except OSError:
+            continue
+        clock = [0.0]
+        sock.settimeout(0.1)
+        buffer = b""
+        with sock:
+            while not stop.is_set():
+                try:
+                    chunk = sock.recv(65536)
+                except TimeoutError:
+                    continue
+                except OSError:
+                    break
+                if not chunk:
+                    break
+                buffer += chunk
+                closed = False
+                while len(buffer) >= 4 and len(buffer) >= 4 + struct.unpack("!I", buffer[:4])[0]:
+                    length = struct.unpack("!I", buffer[:4])[0]
+                    request, buffer = json.loads(buffer[4 : 4 + length]), buffer[4 + length :]
+                    if rng.random() < 0.03:
+                        closed = True
+                        break
+                    data, trickle = hostile_reply(rng, request, clock)
+                    try:
+                        if trickle:  # a byte every 10 ms: each read is quick, the whole reply is late
+                            until = time.monotonic() + 2 * CLIENT_TIMEOUT
+                            for byte in data:
+                                if stop.is_set() or time.monotonic() > until:
+                                    break
+                                sock.sendall(bytes([byte]))
+                                time.sleep(0.01)
+                        else:
+                            sock.sendall(data)
+                    except OSError:
+                        closed = True
+                        break
+                if closed:
+                    break
+
+
+def test_fuzz_the_client():
+    rng = random.Random(5)
+    listener = socket.create_server(("127.0.0.1", 0))
+    stop = threading.Event()
+    thread = threading.Thread(target=serve_hostile, args=(listener, stop), daemon=True)
+    thread.start()
+    allowed = (RobotConnectionError, RemoteRobotError, RobotFault)  # BadServerError is a RobotConnectionError
+    counts: dict[str, int] = {}
+    try:
+        address = listener.getsockname()[:2]
+        remote, done, start = None, 0, time.monotonic()
+        while done < CLIENT_REQUESTS and time.monotonic() - start < CLIENT_BUDGET:
+            began = time.monotonic()
+            try:
+                if remote is None:
+                    remote = RemoteRobot(address, timeout=CLIENT_TIMEOUT)
+                op = rng.choice(["read_state", "command_twist", "stop", "tare"])
+                if op == "command_twist":
+                    remote.command_twist(np.array([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]))
+                else:
+                    getattr(remote, op)()
+                counts["ok"] = counts.get("ok", 0) + 1
+            except allowed as error:
+                counts[type(error).__name__] = counts.get(type(error).__name__, 0) + 1
+                if isinstance(error, RobotConnectionError) and remote is not None:
+                    remote.close()
+                    remote = None
+            # one deadline per request (hello included when it reconnects), plus scheduling slack
+            assert time.monotonic() - began < 2 * CLIENT_TIMEOUT + 0.5
+            done += 1
+        if remote is not None:
+            remote.close()
+        assert done >= 100, f"only {done} requests in {CLIENT_BUDGET} s"
+        assert counts.get("BadServerError", 0) > 0 and counts.get("ok", 0) > 0, counts
+        print(f"client fuzz: {done} requests: {counts}")
+    finally:
+        stop.set()
+        listener.close()
+        thread.join(timeout=2.0)

@@ -1,4 +1,4 @@
-"""The robot server under hostile input, stalled clients and bad sensor data (issue 14), in-process on loopback."""
+"""The robot server under hostile input, stalled clients and bad sensor data, in-process on loopback."""
 
 import json
 import math
@@ -22,7 +22,7 @@ from peg_envs.robots.remote import (
 )
 from peg_envs.robots.server import RobotServer
 
-TOKEN = "s3cret"
+TOKEN = "hostile-test-token-5f1c9a"
 TWIST = np.array([0.01, 0.0, -0.005, 0.0, 0.0, 0.02])
 
 

@@ -14,7 +14,7 @@ from peg_envs.robots.remote import RemoteRobot, RemoteRobotError, RobotConnectio
 from peg_envs.robots.safety import SafetyRobot
 from peg_envs.robots.server import RobotServer
 
-TOKEN = "s3cret"
+TOKEN = "protocol-test-token"
 TWIST = np.array([0.01, 0.0, -0.005, 0.0, 0.0, 0.02])
 
 
@@ -87,7 +87,7 @@ def test_round_trip_matches_local_robot(served):
         (raw(b"not json!"), "bad_message"),
         (raw(b"\xff\xfe\x00\x01"), "bad_message"),
         (encode_message([1, 2, 3]), "bad_message"),
-        (raw(b'{"v":1,"id":1,"op":"stop","token":"s3cret","x":NaN}'), "bad_message"),
+        (raw(b'{"v":1,"id":1,"op":"stop","token":"protocol-test-token","x":NaN}'), "bad_message"),
         (encode_message({"v": 2, "id": 1, "op": "stop", "token": TOKEN}), "bad_version"),
         (encode_message({"v": 1, "id": "one", "op": "stop", "token": TOKEN}), "bad_message"),
         (encode_message(request("stop", token=None)), "unauthorized"),
@@ -96,7 +96,8 @@ def test_round_trip_matches_local_robot(served):
         (encode_message(request("command_twist", {"twist": [0.0] * 5})), "out_of_range"),
         (encode_message(request("command_twist", {"twist": [0.0] * 5 + ["fast"]})), "out_of_range"),
         (encode_message(request("command_twist", {"twist": [5.0, 0, 0, 0, 0, 0]})), "out_of_range"),
-        (raw(b'{"v":1,"id":1,"op":"command_twist","token":"s3cret","args":{"twist":[1e999,0,0,0,0,0]}}'), "bad_message"),
+        (raw(b'{"v":1,"id":1,"op":"command_twist","token":"protocol-test-token",'
+             b'"args":{"twist":[1e999,0,0,0,0,0]}}'), "bad_message"),
         (encode_message(request("move_to", {"position": [0, 0, 0], "quaternion": [2.0, 0, 0, 0]})), "out_of_range"),
         (encode_message(request("configure", {"no_such_option": 1})), "out_of_range"),
     ],

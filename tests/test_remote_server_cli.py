@@ -42,10 +42,11 @@ def test_load_robot_rejects_bad_specs():
 
 
 def test_token_from_environment_and_robot_args():
-    with server_process(*KINEMATIC, "--robot-arg", "position=[0.01,0.0,0.02]", env={"PEG_ROBOT_TOKEN": "tok"}) as (_, address):
+    env = {"PEG_ROBOT_TOKEN": "cli-test-token-env"}
+    with server_process(*KINEMATIC, "--robot-arg", "position=[0.01,0.0,0.02]", env=env) as (_, address):
         with pytest.raises(RemoteRobotError, match="unauthorized"):
             RemoteRobot(address)
-        with RemoteRobot(address, token="tok") as remote:
+        with RemoteRobot(address, token="cli-test-token-env") as remote:
             np.testing.assert_array_equal(remote.read_state().position, [0.01, 0.0, 0.02])
 
 
@@ -90,7 +91,7 @@ def test_sigterm_shuts_down_cleanly():
         assert process.wait(timeout=10) == 0
 
 
-# --- issue 14: validated limits, token and binding rules ------------------------------------------------
+# --- validated limits, token and binding rules ---------------------------------------------------------
 
 
 def refused(argv, capsys, env=None, monkeypatch=None):
@@ -129,11 +130,11 @@ def test_token_from_a_file(monkeypatch, tmp_path):
 
     monkeypatch.delenv("PEG_ROBOT_TOKEN", raising=False)
     path = tmp_path / "token"
-    path.write_text("from-file\n")
-    assert parse_args(["--token-file", str(path)]).token == "from-file"
-    monkeypatch.setenv("PEG_ROBOT_TOKEN", "from-env")
-    assert parse_args([]).token == "from-env"
-    assert parse_args(["--token", "given"]).token == "given"
+    path.write_text("cli-test-token-from-file\n")
+    assert parse_args(["--token-file", str(path)]).token == "cli-test-token-from-file"
+    monkeypatch.setenv("PEG_ROBOT_TOKEN", "cli-test-token-from-env")
+    assert parse_args([]).token == "cli-test-token-from-env"
+    assert parse_args(["--token", "cli-test-token-given"]).token == "cli-test-token-given"
 
 
 def test_binding_beyond_loopback_needs_a_token_or_an_explicit_waiver(capsys, monkeypatch):
@@ -141,7 +142,7 @@ def test_binding_beyond_loopback_needs_a_token_or_an_explicit_waiver(capsys, mon
 
     error = refused(["--host", "0.0.0.0"], capsys, monkeypatch=monkeypatch)
     assert "--host" in error and "token" in error and "--insecure-no-token" in error
-    assert parse_args(["--host", "0.0.0.0", "--token", "t"]).host == "0.0.0.0"
+    assert parse_args(["--host", "0.0.0.0", "--token", "cli-test-token-given"]).host == "0.0.0.0"
     assert parse_args(["--host", "0.0.0.0", "--insecure-no-token"]).token is None
     assert parse_args(["--host", "127.0.0.1"]).token is None
     assert parse_args(["--host", "::1"]).token is None

@@ -1,6 +1,6 @@
 """Rendering checks (tests/render_checks.py), run in a subprocess with ``MUJOCO_GL=egl``.
 
-mujoco chooses its OpenGL backend when it is first imported; in this session other tests have imported it without
+mujoco chooses its OpenGL backend when it is first imported; in a test run other tests have imported it without
 ``MUJOCO_GL``, so the checks run in a fresh interpreter, as a user sets the variable before starting Python.
 """
 

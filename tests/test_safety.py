@@ -92,7 +92,7 @@ def test_bad_workspace_rejected():
         SafetyRobot(KinematicRobot(), workspace_low=[0, 0, 1], workspace_high=[1, 1, 0])
 
 
-# --- issue 14: tare, non-finite readings, validated limits ---------------------------------------------
+# --- tare, non-finite readings, validated limits ------------------------------------------------------
 
 
 class TaringRobot(KinematicRobot):

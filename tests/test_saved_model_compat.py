@@ -8,6 +8,7 @@ import torch as th
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.envs import HybridReachEnv
+from sb3_hybrid.common.utils import EpisodeLinearSchedule
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -40,3 +41,28 @@ def test_model_saved_by_0_1_0_loads_with_the_same_outputs_and_optimizer_state(cl
     np.testing.assert_allclose(old_first[:, :n_features], first_layer, atol=1e-7)
     model.learn(40)  # and training continues
     assert n == (2 if cls is TSMPDQN else 1)
+
+
+@pytest.mark.parametrize("cls", [TSMPDQN, MPDQN, PDQN])
+def test_model_saved_by_0_1_0_keeps_its_absolute_smoothing_schedule(cls):
+    """0.1.x saved ``policy_noise_decay_episodes`` (its default 10,000) and no fraction: loaded, the absolute form
+    is used, whatever the budget of the next learn()."""
+    model = cls.load(FIXTURES / f"{cls.__name__.lower()}_v0_1_0.zip", env=HybridReachEnv())
+    assert model.policy_noise_decay_episodes == 10_000
+    model.learn(40, reset_num_timesteps=False)
+    schedule = model.policy_noise_schedule
+    assert isinstance(schedule, EpisodeLinearSchedule) and schedule.episodes == 10_000
+    assert schedule.initial == model.policy_noise_initial and schedule.final == model.policy_noise_final
+
+
+@pytest.mark.parametrize(("name", "episodes"), [("tsmpdqn_file_schedule_H20_seed0", 10_000),
+                                                ("tsmpdqn_file_schedule_H10_seed0", 10_000),
+                                                ("tsmpdqn_scaled_H20_seed0", 1_500)])
+def test_committed_table_models_keep_their_smoothing_schedule(name, episodes):
+    """The table's models saved before the fraction existed decay sigma over the episodes they were trained with."""
+    path = Path(__file__).parent.parent / "results" / "models" / f"{name}.zip"
+    model = TSMPDQN.load(path, device="cpu")
+    assert model.policy_noise_decay_episodes == episodes
+    schedule = model.policy_noise_schedule
+    assert isinstance(schedule, EpisodeLinearSchedule) and schedule.episodes == episodes
+    assert schedule(episodes // 2) == pytest.approx(0.1)

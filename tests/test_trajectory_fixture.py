@@ -2,7 +2,7 @@
 
 A failure means the envs' behaviour changed: if that was intended, delete the fixtures, rerun the script and say
 so in the commit. Bit equality is per kind of CPU (NumPy's and MuJoCo's vectorised maths differ in the last bit
-between instruction sets, and contact turns that into different trajectories: measured on an AMD EPYC against
+between instruction sets, and contact turns that into different trajectories: measured on another kind of CPU against
 the first fixture, PegSquare-v0 floats differ by 1e-14 after one primitive and 1.6e-9 after 18, PegRound-v0's
 exits differ by a control period after 17), so ``tests/fixtures/`` holds one fixture per kind of CPU and a
 replay must equal one of them exactly.

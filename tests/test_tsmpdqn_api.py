@@ -26,7 +26,9 @@ def test_defaults_follow_the_paper():
     model = TSMPDQN("MlpPolicy", HybridBanditEnv())
     assert (model.batch_size, model.buffer_size, model.gamma) == (128, 10_000, 0.95)
     assert model.policy.net_arch == [128, 128] and model.critic.qf.n_networks == 2
-    assert model.policy_noise_initial == 0.2 and model.policy_noise_decay_episodes == 10_000
+    assert model.policy_noise_initial == 0.2 and model.policy_noise_final == 0.0
+    # the decay follows the learn() budget (1.0: budget / H episodes); the paper's absolute form is opt-in
+    assert model.policy_noise_decay_episodes is None and model.policy_noise_decay_fraction == 1.0
     assert model.noise_clip == pytest.approx(np.exp(-2))
     assert isinstance(model.actor.mu[-1], th.nn.Tanh)
 

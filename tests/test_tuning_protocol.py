@@ -1,27 +1,13 @@
-"""benchmarks/tuning_protocol.py: every method gets the same search, and the velocity baseline the table's robot time."""
+"""benchmarks.tuning_protocol: every method gets the same search, and the velocity baseline the table's robot time."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault(name, module)
-    spec.loader.exec_module(module)
-    return module
-
-
-# the script imports paper_table (and through it sb3_hybrid.zoo and yaml): not a torch-free test (.ci/torch_free_tests.py)
-protocol = _load("tuning_protocol")
+# the script imports benchmarks.experiments (and through it sb3_hybrid.zoo and yaml): not a torch-free test
+# (.ci/torch_free_tests.py)
+from benchmarks import tuning_protocol as protocol
+from benchmarks.experiments.cells import DEFAULT_RESULTS, METHODS, Settings
 
 
 def _commands(*argv: str) -> dict[str, list[str]]:
@@ -57,9 +43,8 @@ def test_search_is_the_same_for_every_method_but_algorithm_env_and_budget_unit()
 def test_velocity_budget_is_the_tables_robot_time():
     sac = _commands("--primitives", "30000", "--methods", "continuous")["sac"]
     steps = int(sac[sac.index("-n") + 1])
-    table = protocol.table
-    settings = table.Settings(REPO / "results", 30_000, 100, 2_500, 20, 2_500, 7_500)
-    assert steps == settings.steps(table.METHODS["continuous"], 30_000)
+    settings = Settings(DEFAULT_RESULTS, 30_000, 100, 2_500, 20, 2_500, 7_500)
+    assert steps == settings.steps(METHODS["continuous"], 30_000)
     # the measured 2.55 s primitive in 0.3 s steps, not the 5 s a primitive may take at most
     assert steps == 255_000
 

@@ -22,7 +22,8 @@ class FakeControl:
     def __getattr__(self, name):
         def record(*args):
             self.calls.append((name, args))
-            return {"initPeriod": 123, "speedL": self.accept, "moveL": self.accept}.get(name, True)
+            answers = {"initPeriod": 123, "speedL": self.accept, "moveL": self.accept, "getAsyncOperationProgress": -1}
+            return answers.get(name, True)
 
         return record
 
@@ -57,7 +58,9 @@ class FakeReceive:
 
 
 def make(**kwargs):
+    """A driver on stand-ins; without the controller watchdog unless asked, so that call sequences stay exact."""
     control, receive = FakeControl(), FakeReceive()
+    kwargs.setdefault("controller_watchdog", None)
     return URRobot(control=control, receive=receive, **kwargs), control, receive
 
 
@@ -137,7 +140,53 @@ def test_served_over_the_bridge():
 def test_the_real_interfaces_have_the_methods_called():
     rtde_control = pytest.importorskip("rtde_control", reason="ur_rtde is optional; pip install ur_rtde")
     rtde_receive = pytest.importorskip("rtde_receive")
-    for name in ("initPeriod", "speedL", "waitPeriod", "speedStop", "moveL", "zeroFtSensor", "setTcp", "stopScript"):
+    for name in ("initPeriod", "speedL", "waitPeriod", "speedStop", "moveL", "zeroFtSensor", "setTcp", "stopScript",
+                 "setWatchdog", "kickWatchdog", "isProgramRunning", "reuploadScript", "getAsyncOperationProgress"):
         assert hasattr(rtde_control.RTDEControlInterface, name), name
     for name in ("getActualTCPPose", "getActualTCPSpeed", "getActualTCPForce", "getTimestamp", "isProtectiveStopped"):
         assert hasattr(rtde_receive.RTDEReceiveInterface, name), name
+
+
+def test_controller_watchdog_is_set_and_kicked_by_every_command():
+    robot, control, _ = make(controller_watchdog=0.05)
+    assert control.calls[0] == ("setWatchdog", (20.0,))
+    control.calls.clear()
+    robot.command_twist(np.array([0.005, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    assert [name for name, _ in control.calls] == ["kickWatchdog", "initPeriod", "speedL", "waitPeriod"]
+    control.calls.clear()
+    robot.stop()
+    assert [name for name, _ in control.calls] == ["speedStop", "kickWatchdog"]
+
+
+def test_controller_watchdog_after_an_idle_spell_uploads_the_script_again():
+    robot, control, _ = make(controller_watchdog=0.05)
+    robot._last_kick -= 1.0  # a second without a command: the controller has ended the script
+    control.__dict__["isProgramRunning"] = lambda: control.calls.append(("isProgramRunning", ())) or False
+    control.calls.clear()
+    robot.command_twist(np.zeros(6))
+    assert [name for name, _ in control.calls][:3] == ["isProgramRunning", "reuploadScript", "kickWatchdog"]
+    control.calls.clear()
+    robot.command_twist(np.zeros(6))  # kicked just now: no check
+    assert control.calls[0][0] == "kickWatchdog"
+
+
+def test_move_to_with_the_controller_watchdog_is_asynchronous_and_kicked():
+    robot, control, _ = make(controller_watchdog=0.05)
+    progress = iter([0, 0, 1, -1])
+    control.__dict__["getAsyncOperationProgress"] = lambda: next(progress)
+    control.calls.clear()
+    robot.move_to(np.array([0.4, -0.1, 0.25]), np.array([1.0, 0.0, 0.0, 0.0]))
+    names = [name for name, _ in control.calls]
+    assert names[:3] == ["kickWatchdog", "speedStop", "moveL"] and control.calls[2][1][3] is True
+    assert names.count("kickWatchdog") == 4  # before the move, then once for each of the 3 periods it ran
+
+
+def test_without_set_watchdog_in_the_interface_none_is_used():
+    class OldControl(FakeControl):
+        setWatchdog = None
+
+    control, receive = OldControl(), FakeReceive()
+    robot = URRobot(control=control, receive=receive)
+    assert robot.controller_watchdog is None
+    robot.command_twist(np.zeros(6))
+    assert "kickWatchdog" not in [name for name, _ in control.calls]

@@ -1,4 +1,4 @@
-"""Distributed hyperparameter search on PostgreSQL: the commands of docs/zoo.md ("Distributed search"), run as written.
+"""Distributed hyperparameter search on PostgreSQL: the commands of docs/guide/rl_zoo.md ("Distributed search"), as written.
 
 The commands are read from the page: the SQL that creates the user and database (``sudo -u postgres psql``
 becomes ``psql <superuser URL>``), ``optuna create-study``, two ``rl_zoo3 train -optimize`` workers at once on
@@ -29,7 +29,7 @@ import psycopg  # noqa: F401  (SQLAlchemy 2.1's driver of postgresql:// URLs; an
 import pytest
 from zoo_cli import subprocess_env
 
-DOCS = Path(__file__).resolve().parent.parent / "docs" / "zoo.md"
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "guide" / "rl_zoo.md"
 
 #: appended to the workers' command: 2 trials of 100 primitives each, one evaluation of one episode
 TINY_WORKER = ("-n", "100", "--n-trials", "2", "--n-jobs", "1", "--n-evaluations", "1", "--eval-episodes", "1")
@@ -69,7 +69,7 @@ def classify(commands: list[str]) -> dict[str, list[str]]:
         elif command.startswith("rl_zoo3 train") and "--trial-id" in command:
             kind = "train-trial"
         else:
-            raise AssertionError(f"docs/zoo.md has a command this test does not know how to run: {command}")
+            raise AssertionError(f"docs/guide/rl_zoo.md has a command this test does not know how to run: {command}")
         kinds.setdefault(kind, []).append(command)
     return kinds
 
@@ -173,7 +173,7 @@ def test_documented_postgresql_search(superuser_url, tmp_path):
         best_listing = run(ours(best_command), tmp_path)
         assert re.findall(r"^\|\s*(\d+)\s*\|", best_listing, flags=re.M) == [str(study.best_trial.number)], best_listing
 
-        # train with a stored trial: the best one, unless it is trial 0, which RL Zoo 2.9 cannot load (docs/zoo.md)
+        # train with a stored trial: the best one, unless it is trial 0, which RL Zoo 2.9 cannot load (docs/guide/rl_zoo.md)
         complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE and t.number > 0]
         trial = max(complete, key=lambda t: t.value)
         (train_command,) = kinds["train-trial"]

@@ -79,7 +79,7 @@ def test_wrapper_command_trains_without_the_hook(tmp_path):
     assert (tmp_path / "pdqn" / "PegRound-v0_1" / "PegRound-v0.zip").is_file()
 
 
-@pytest.mark.parametrize("algo", sorted(zoo.ALGORITHMS))
+@pytest.mark.parametrize("algo", sorted(zoo.OFF_POLICY_ALGORITHMS))
 def test_hyperparams_cover_every_env(algo):
     entries = yaml.safe_load((zoo.hyperparams_dir() / f"{algo}.yml").read_text())
     for env_id in HYBRID_ENV_IDS:
@@ -103,7 +103,8 @@ def test_default_config_prefers_ours_only_for_our_envs(tmp_path):
 
 def test_samplers_give_constructor_arguments():
     optuna = pytest.importorskip("optuna")
-    for algo, sampler in zoo.SAMPLERS.items():
+    for algo in zoo.OFF_POLICY_ALGORITHMS:  # HPPO's: tests/test_zoo_hppo.py
+        sampler = zoo.SAMPLERS[algo]
         trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
         kwargs = sampler(trial, 0, 1, {})
         assert 0.9 <= kwargs["gamma"] < 1 and kwargs["batch_size"] in (32, 64, 128, 256)

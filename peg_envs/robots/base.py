@@ -109,6 +109,8 @@ FLOAT_LAYOUT = {
     "force": slice(13, 16),
     "torque": slice(16, 19),
 }
+#: the array fields of a :class:`ToolState`, in the order of its floats
+STATE_FIELDS = tuple(FLOAT_LAYOUT)
 
 
 class _FloatToolState(ToolState):

@@ -10,6 +10,9 @@ The wrench comes from MuJoCo force and torque sensors between the driver and the
 sensor measures it: it includes the peg's weight and inertia (:meth:`tare` removes the weight at rest), and
 optional Gaussian noise and a first-order low-pass filter. The sensor site sits at the tip, which gives the
 torque about the tool point directly, the same wrench a wrist sensor gives after the tool transform.
+
+The model is a scene of :mod:`peg_envs.scenes` (the cell of :mod:`peg_envs.scenes.base` around the task's peg and
+hole), which the robot loads: a new task is a new scene module, not a change here.
 """
 
 from __future__ import annotations
@@ -21,11 +24,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, PegShape, hole_geoms_xml, peg_mesh_xml, resolve_shape
+from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, PegShape, resolve_shape
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_to_euler_zyx, yaw_quat
+from peg_envs.scenes import Contact, Driver, Scene, build_scene
 
-_G = 9.81
 # joint speed (m/s, rad/s) beyond which the simulation counts as diverging; PegSquare-v0 and the other tasks
 # peak at 0.02 m/s and 0.25 rad/s under random and scripted actions
 _UNSTABLE_SPEED = 10.0
@@ -33,65 +36,6 @@ _UNSTABLE_SPEED = 10.0
 _ZERO_RATES = (0.0,) * 6
 #: default control period of the simulated robot (s)
 CONTROL_PERIOD = 0.03
-
-
-def _scene_xml(shape: PegShape, *, timestep: float, hole_depth: float, peg_length: float, peg_mass: float,
-               driver_mass: float, driver_inertia: float, stiffness: float, rot_stiffness: float, damping: float,
-               rot_damping: float, friction: float, solref: tuple[float, float], solimp: tuple[float, float, float],
-               wall_thickness: float) -> str:
-    actuators = []
-    for j, (kp, kv) in enumerate([(stiffness, damping)] * 3 + [(rot_stiffness, rot_damping)] * 3):
-        # activation = set-point (integrated velocity command); actrange is generous, the controller's
-        # workspace limit is the real bound
-        actuators.append(
-            f'<general name="imp{j}" joint="j{j}" dyntype="integrator" biastype="affine" gainprm="{kp}" '
-            f'biasprm="0 {-kp} {-kv}" actlimited="true" actrange="-1 1" ctrllimited="false"/>'
-        )
-    for j, kv in enumerate([damping] * 3 + [rot_damping] * 3):
-        actuators.append(f'<motor name="ff{j}" joint="j{j}" gear="{kv}" ctrllimited="false"/>')
-    return f"""
-<mujoco model="peg_in_hole_{shape.name}">
-  <option timestep="{timestep}" integrator="implicitfast" cone="elliptic" gravity="0 0 {-_G}"/>
-  <compiler angle="radian"/>
-  <visual><global offwidth="640" offheight="480"/></visual>
-  <default>
-    <default class="contact">
-      <geom condim="4" friction="{friction} 0.005 0.0001" solref="{solref[0]} {solref[1]}"
-            solimp="{solimp[0]} {solimp[1]} {solimp[2]}" rgba="0.6 0.6 0.65 1"/>
-    </default>
-  </default>
-  <asset>{peg_mesh_xml(shape, peg_length)}</asset>
-  <worldbody>
-    <light pos="0 0 0.5" dir="0 0 -1"/>
-    <camera name="side" pos="0.18 -0.18 0.12" xyaxes="0.707 0.707 0 -0.3 0.3 0.9"/>
-    <body name="hole" pos="0 0 0">
-      {hole_geoms_xml(shape, hole_depth, wall_thickness, 0.01, "contact")}
-    </body>
-    <body name="driver" pos="0 0 0" gravcomp="1">
-      <inertial pos="0 0 0" mass="{driver_mass}" diaginertia="{driver_inertia} {driver_inertia} {driver_inertia}"/>
-      <joint name="j0" type="slide" axis="1 0 0"/>
-      <joint name="j1" type="slide" axis="0 1 0"/>
-      <joint name="j2" type="slide" axis="0 0 1"/>
-      <joint name="j3" type="hinge" axis="0 0 1"/>
-      <joint name="j4" type="hinge" axis="0 1 0"/>
-      <joint name="j5" type="hinge" axis="1 0 0"/>
-      <body name="peg" pos="0 0 0" gravcomp="1">
-        <geom name="peg" class="contact" type="mesh" mesh="peg" mass="{peg_mass}" rgba="0.85 0.55 0.2 1"/>
-        <site name="tip" pos="0 0 0" size="0.004"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>{"".join(actuators)}</actuator>
-  <sensor>
-    <framepos objtype="site" objname="tip"/>
-    <framequat objtype="site" objname="tip"/>
-    <framelinvel objtype="site" objname="tip"/>
-    <frameangvel objtype="site" objname="tip"/>
-    <force site="tip"/>
-    <torque site="tip"/>
-  </sensor>
-</mujoco>
-"""
 
 
 class MujocoRobot(Robot):
@@ -171,19 +115,19 @@ class MujocoRobot(Robot):
         total_mass = driver_mass + peg_mass
         damping = 2.0 * damping_ratio * math.sqrt(stiffness * total_mass)
         rot_damping = 2.0 * damping_ratio * math.sqrt(rot_stiffness * driver_inertia)
-        xml = _scene_xml(shape, timestep=timestep, hole_depth=hole_depth, peg_length=peg_length, peg_mass=peg_mass,
-                         driver_mass=driver_mass, driver_inertia=driver_inertia, stiffness=stiffness,
-                         rot_stiffness=rot_stiffness, damping=damping, rot_damping=rot_damping, friction=friction,
-                         solref=solref, solimp=solimp, wall_thickness=wall_thickness)
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        driver = Driver(timestep, peg_mass, driver_mass, driver_inertia, stiffness, rot_stiffness, damping, rot_damping)
+        #: the scene the robot loaded (its MJCF and the names it reads)
+        self.scene: Scene = build_scene(shape, driver=driver, contact=Contact(friction, solref, solimp),
+                                        hole_depth=hole_depth, peg_length=peg_length, wall_thickness=wall_thickness)
+        self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
         self.data = mujoco.MjData(self.model)
-        self._hole_body = self.model.body("hole").id
+        self._hole_body = self.model.body(self.scene.hole_body).id
         # views into the MjData buffers, which live as long as the data: each MjData attribute read makes a new array
         self._ctrl = self.data.ctrl
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._sensordata = self.data.sensordata
-        self._tip_xmat_flat = self.data.site_xmat[self.model.site("tip").id]  # a view, updated in place
+        self._tip_xmat_flat = self.data.site_xmat[self.model.site(self.scene.tip_site).id]  # a view, updated in place
         self._noise_std = np.array([force_noise] * 3 + [torque_noise] * 3)
         self._rng = np.random.default_rng(seed)
         self._alpha = 1.0 if filter_cutoff is None else 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * control_period)
@@ -229,8 +173,8 @@ class MujocoRobot(Robot):
         vx, vy, vz, wx, wy, wz = twist
         ry, rp, rr = self._hinge_rates(wx, wy, wz) if (wx or wy or wz) else (0.0, 0.0, 0.0)
         rates = (vx, vy, vz, ry, rp, rr)
-        # A primitive holds one twist for most of its periods, and the write costs 0.5 us. (Compared as numbers: rates
-        # that differ only in the sign of a zero keep the zero written before.)
+        # A primitive holds one twist for most of its periods: an unchanged one is not written again. (Compared as
+        # numbers: rates that differ only in the sign of a zero keep the zero written before.)
         if rates != self._rates:
             # the integrators take the rates, the feed-forward motors the same rates (their gear is kv)
             self._ctrl[:] = rates + rates
@@ -336,10 +280,10 @@ class MujocoRobot(Robot):
         # on a non-finite or huge state MuJoCo resets the data itself, which rewinds the clock
         if d.time <= t0:
             self.fault = "simulation unstable: non-finite or huge state (MuJoCo reset it)"
-        elif d.ncon and min(d.contact.dist[: d.ncon].tolist()) < -self.max_penetration:  # builtin min: 1 us less
+        elif d.ncon and min(d.contact.dist[: d.ncon].tolist()) < -self.max_penetration:  # builtin min: cheaper than numpy's
             self.fault = f"simulation unstable: contact penetration beyond {self.max_penetration * 1e3:.1f} mm"
         elif not max(map(abs, d.qvel.tolist())) <= _UNSTABLE_SPEED:
-            # diverging before MuJoCo's own reset: without this the blow-up read as a safety stop, not a fault
+            # diverging before MuJoCo's own reset: a blow-up is a fault, not a safety stop
             self.fault = f"simulation unstable: a joint speed beyond {_UNSTABLE_SPEED:g} m/s or rad/s"
         if self.fault is not None:
             raise RobotFault(self.fault)

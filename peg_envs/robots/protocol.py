@@ -7,7 +7,7 @@ hostile peer from hurting the other end:
 * **Bounded decode.** A payload is at most :data:`MAX_MESSAGE_BYTES` (the server's ``max_message_bytes``), at
   most :data:`PRE_AUTH_MAX_BYTES` before a connection has shown a valid token, and nested at most
   :data:`MAX_DEPTH` deep: the nesting is counted before ``json`` sees the payload, so no frame can drive the
-  parser into a ``RecursionError``.
+  parser into a ``RecursionError``, and counted in time linear in the payload's size whatever it holds.
 * **Finite numbers only.** ``NaN``, ``Infinity`` and numbers that overflow a float (``1e999``) are refused on
   decode; integers are limited to 64 bits; :func:`encode_message` refuses to write a non-finite number.
 """
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from peg_envs.robots.base import ToolState
+from peg_envs.robots.base import STATE_FIELDS, ToolState
 
 PROTOCOL_VERSION = 1
 #: default largest payload (bytes) either side accepts
@@ -32,6 +32,8 @@ MAX_MESSAGE_BYTES = 64 * 1024
 PRE_AUTH_MAX_BYTES = 1024
 #: deepest nesting of arrays and objects a payload may have (protocol messages need 5)
 MAX_DEPTH = 32
+#: fewest characters a server token may have: with the per-host lockout it keeps guessing hopeless
+MIN_TOKEN_LENGTH = 16
 #: default watchdog period of the server (s)
 DEFAULT_WATCHDOG = 0.25
 #: default TCP port of ``peg-robot-server``
@@ -39,10 +41,16 @@ DEFAULT_PORT = 47011
 #: longest error message a reply carries (characters); longer ones are cut
 MAX_ERROR_MESSAGE = 300
 HEADER = struct.Struct("!I")
-STATE_VECTORS = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
-# JSON strings (with escapes) and brackets: what the depth count must tell apart
-_STRUCTURE = re.compile(rb'"(?:[^"\\]|\\.)*"|[\[\]{}]')
-_OPEN = frozenset(b"[{")
+#: the state's arrays as a message carries them
+STATE_VECTORS = STATE_FIELDS
+# A JSON string with its escapes; the closing quote is optional so that an unclosed string ends the match at the
+# end of the payload: a required one would restart the scan at every later quote, quadratic in the size. The two
+# branches start on different bytes, so a match never backtracks: one left-to-right pass over the payload.
+_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"?', re.DOTALL)
+# +1 for an opening bracket, -1 for a closing one, 0 for any other byte
+_BRACKET_STEP = np.zeros(256, dtype=np.int8)
+_BRACKET_STEP[[ord("["), ord("{")]] = 1
+_BRACKET_STEP[[ord("]"), ord("}")]] = -1
 _MAX_INT_DIGITS = 20  # 2**64 has 20 digits
 
 
@@ -76,21 +84,17 @@ def _bounded_int(text: str) -> int:
 
 
 def nesting_depth_exceeds(payload: bytes, max_depth: int) -> bool:
-    """Whether arrays and objects in ``payload`` nest deeper than ``max_depth`` (brackets in strings do not count)."""
+    """Whether arrays and objects in ``payload`` nest deeper than ``max_depth`` (brackets in strings do not count).
+
+    Linear in the payload's size whatever it holds: strings are cut out in one regex pass, the running depth of
+    the remaining brackets is a cumulative sum in numpy."""
     if payload.count(b"[") + payload.count(b"{") <= max_depth:
         return False  # the common case, at C speed: too few brackets to nest that deep
-    depth = 0
-    for match in _STRUCTURE.finditer(payload):
-        token = match.group()
-        if len(token) != 1:
-            continue  # a string
-        if token[0] in _OPEN:
-            depth += 1
-            if depth > max_depth:
-                return True
-        else:
-            depth -= 1
-    return False
+    structure = _STRING.sub(b"", payload)
+    if structure.count(b"[") + structure.count(b"{") <= max_depth:
+        return False
+    depth = np.cumsum(_BRACKET_STEP[np.frombuffer(structure, dtype=np.uint8)], dtype=np.int64)
+    return bool(depth.max() > max_depth)
 
 
 def decode_payload(payload: bytes, max_depth: int = MAX_DEPTH) -> dict[str, Any]:
@@ -129,6 +133,20 @@ def frame_length(header: bytes, max_bytes: int) -> int:
     return length
 
 
+def token_problem(token: str) -> str | None:
+    """Why ``token`` cannot be a server's shared token (too short, not text UTF-8 can carry), or None if it can."""
+    if not isinstance(token, str):
+        return "the token must be a string"
+    try:
+        token.encode("utf-8")
+    except UnicodeEncodeError:
+        return "the token is not valid UTF-8 (e.g. bytes an environment variable could not decode)"
+    if len(token) < MIN_TOKEN_LENGTH:
+        return (f"the token has {len(token)} characters, fewer than the {MIN_TOKEN_LENGTH} required "
+                "(generate one: python -c 'import secrets; print(secrets.token_urlsafe(24))')")
+    return None
+
+
 def error_reply(request_id: int | None, code: str, message: str) -> dict[str, Any]:
     """A refusal, its message cut to :data:`MAX_ERROR_MESSAGE` characters."""
     if len(message) > MAX_ERROR_MESSAGE:
@@ -147,21 +165,6 @@ def to_json(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [to_json(item) for item in value]
     return value
-
-
-def non_finite_fields(state: ToolState) -> list[str]:
-    """Names of the fields of ``state`` that hold a non-finite number (NaN, infinity); empty if none."""
-    bad = [name for name in STATE_VECTORS if not np.all(np.isfinite(np.asarray(getattr(state, name), dtype=float)))]
-    if not math.isfinite(float(state.time)):
-        bad.append("time")
-    for key, value in state.extras.items():
-        try:
-            finite = bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
-        except (TypeError, ValueError):
-            continue  # not numeric: strings and the like are the encoder's business
-        if not finite:
-            bad.append(f"extras[{key!r}]")
-    return bad
 
 
 def state_to_dict(state: ToolState) -> dict[str, Any]:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from peg_envs.robots.base import Robot, RobotFault, ToolState
+from peg_envs.robots.limits import NON_FINITE, Limits, non_finite_fields, within_limits
 
 
 class SafetyRobot(Robot):
@@ -37,6 +39,18 @@ class SafetyRobot(Robot):
         (contact can make the measured speed overshoot the commanded one a little)
     :param max_tare_force: :meth:`tare` is refused while the norm of the force reading is above this (N); set it
         above what the untared sensor reads with the tool at rest and free of contact
+    :param stop_horizon: seconds a commanded twist may go on after the command that sent it has returned, before
+        anything stops it: behind ``peg-robot-server`` the watchdog period plus its latency, for an arm that keeps
+        its last twist (a UR ``speedL``). None (default): the twist lasts one control period, for a caller that
+        commands or stops every period itself. When set, a twist is refused unless the point the tool reaches
+        under the stopping model below stays in the workspace
+    :param stop_deceleration: deceleration of the stopping model (m/s^2): the smallest the arm brakes with, when
+        stopped and when a twist is lowered (on a UR: the smaller of the ``speedL`` and ``speedStop`` accelerations)
+
+    Stopping model (with ``stop_horizon``): from the state of the last reply, the tool first keeps the previous
+    twist for the time since that reply; then the new twist for one control period plus ``stop_horizon``; then
+    it brakes to rest in a straight line at ``stop_deceleration``, covering ``v^2 / (2 a)``. The end point of that
+    path, for the commanded and for the measured velocity, must lie in the workspace.
     """
 
     def __init__(
@@ -50,6 +64,8 @@ class SafetyRobot(Robot):
         max_torque: float = 2.0,
         measured_speed_factor: float = 2.0,
         max_tare_force: float = 5.0,
+        stop_horizon: float | None = None,
+        stop_deceleration: float = 0.5,
     ) -> None:
         self.robot = robot
         for name, corner in (("workspace_low", workspace_low), ("workspace_high", workspace_high)):
@@ -68,6 +84,7 @@ class SafetyRobot(Robot):
             "max_torque": max_torque,
             "measured_speed_factor": measured_speed_factor,
             "max_tare_force": max_tare_force,
+            "stop_deceleration": stop_deceleration,
         }
         for name, value in limits.items():
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -78,6 +95,18 @@ class SafetyRobot(Robot):
         self.max_torque = float(max_torque)
         self.measured_speed_factor = float(measured_speed_factor)
         self.max_tare_force = float(max_tare_force)
+        if stop_horizon is not None and not (isinstance(stop_horizon, (int, float)) and math.isfinite(stop_horizon)
+                                             and stop_horizon >= 0):
+            raise ValueError(f"stop_horizon must be a finite number of seconds, at least 0, or None; got {stop_horizon!r}")
+        self.stop_horizon = None if stop_horizon is None else float(stop_horizon)
+        self.stop_deceleration = float(stop_deceleration)
+        # the linear twist last sent (an arm keeps it until told otherwise) and when its state came back (monotonic)
+        self._persisting = np.zeros(3)
+        self._persisting_since = 0.0
+        # what every reading is checked against (the check the primitive controller runs every period)
+        self._limits = Limits(self.max_force, self.max_torque, self.workspace_low.tolist(), self.workspace_high.tolist(),
+                              max_speed=self.measured_speed_factor * self.max_linear_speed,
+                              max_angular_speed=self.measured_speed_factor * self.max_angular_speed).floats()
         self.control_period = robot.control_period
         #: why the robot was stopped, or None while no fault is latched
         self.fault: str | None = None
@@ -94,37 +123,40 @@ class SafetyRobot(Robot):
 
     @staticmethod
     def _non_finite(state: ToolState) -> str | None:
-        fields = ("position", "quaternion", "linear_velocity", "angular_velocity", "force", "torque")
-        bad = [name for name in fields if not np.all(np.isfinite(np.asarray(getattr(state, name), dtype=float)))]
-        if not math.isfinite(float(state.time)):
-            bad.append("time")
+        bad = non_finite_fields(state)
         if not bad:
             return None
-        return "non-finite reading from the robot: " + ", ".join(
-            f"{name} {np.asarray(getattr(state, name)).tolist()}" for name in bad
-        )
+        return f"{NON_FINITE}: " + ", ".join(f"{name} {np.asarray(getattr(state, name)).tolist()}" for name in bad)
 
     def _violation(self, state: ToolState) -> str | None:
+        try:
+            if within_limits(state.floats(), self._limits):
+                return None
+        except (AttributeError, TypeError, ValueError):  # not float arrays of the right sizes: described below
+            pass
         reason = self._non_finite(state)
         if reason is not None:
             return reason
-        force, torque = float(np.linalg.norm(state.force)), float(np.linalg.norm(state.torque))
-        if not force <= self.max_force:
-            return f"force {force:.3g} N above the limit of {self.max_force} N"
-        if not torque <= self.max_torque:
-            return f"torque {torque:.3g} N m above the limit of {self.max_torque} N m"
-        speed, turn = float(np.linalg.norm(state.linear_velocity)), float(np.linalg.norm(state.angular_velocity))
-        if not speed <= self.measured_speed_factor * self.max_linear_speed:
-            return f"measured speed {speed:.3g} m/s above {self.measured_speed_factor} x the limit"
-        if not turn <= self.measured_speed_factor * self.max_angular_speed:
-            return f"measured angular speed {turn:.3g} rad/s above {self.measured_speed_factor} x the limit"
+        # within_limits' tests, one by one, to say which failed
+        f2, t2, v2, w2 = (_squared_norm(getattr(state, name)) for name in ("force", "torque", "linear_velocity",
+                                                                            "angular_velocity"))
+        max_f2, max_t2, *_, max_v2, max_w2 = self._limits
+        if not f2 <= max_f2:
+            return f"force {math.sqrt(f2):.3g} N above the limit of {self.max_force} N"
+        if not t2 <= max_t2:
+            return f"torque {math.sqrt(t2):.3g} N m above the limit of {self.max_torque} N m"
+        if not v2 <= max_v2:
+            return f"measured speed {math.sqrt(v2):.3g} m/s above {self.measured_speed_factor} x the limit"
+        if not w2 <= max_w2:
+            return f"measured angular speed {math.sqrt(w2):.3g} rad/s above {self.measured_speed_factor} x the limit"
         if not self._in_workspace(np.asarray(state.position)):
             return f"tool at {np.round(state.position, 4).tolist()} m left the workspace"
-        return None
+        return "reading beyond the safety limits"
 
     def _trip(self, reason: str) -> RobotFault:
         if self.fault is None:
             self.fault = reason
+        self._persisting = np.zeros(3)
         self._last = self.robot.stop()
         return RobotFault(f"safety stop: {reason}")
 
@@ -159,15 +191,38 @@ class SafetyRobot(Robot):
         reason = self._non_finite(current)
         if reason is not None:
             raise self._trip(reason)
-        if not self._in_workspace(np.asarray(current.position) + twist[:3] * self.control_period):
-            raise self._trip(f"command would leave the workspace from {np.round(current.position, 4).tolist()} m")
+        if self.stop_horizon is None:
+            if not self._in_workspace(np.asarray(current.position) + twist[:3] * self.control_period):
+                raise self._trip(f"command would leave the workspace from {np.round(current.position, 4).tolist()} m")
+        else:
+            reason = self._stop_path_leaves(current, twist[:3], self.stop_horizon)
+            if reason is not None:
+                raise self._trip(reason)
         try:
             state = self.robot.command_twist(twist)
         except RobotFault as error:
             raise self._trip(f"robot fault: {error}") from error
+        self._persisting, self._persisting_since = twist[:3].copy(), time.monotonic()
         return self._checked(state)
 
+    def _stop_path_leaves(self, current: ToolState, linear: np.ndarray, stop_horizon: float) -> str | None:
+        """Why the stopping model takes the tool out of the workspace under ``linear``, or None if it does not."""
+        if not np.any(linear):
+            return None  # a zero twist is a stop: braking is never refused
+        horizon = self.control_period + stop_horizon
+        # since the last reply the arm has gone on with the previous twist (at most for the horizon it was checked for)
+        since = min(max(time.monotonic() - self._persisting_since, 0.0), horizon)
+        start = np.asarray(current.position, dtype=float) + self._persisting * since
+        for velocity in (linear, np.asarray(current.linear_velocity, dtype=float)):
+            speed = float(np.linalg.norm(velocity))
+            end = start + velocity * (horizon + speed / (2.0 * self.stop_deceleration))
+            if not self._in_workspace(end):
+                return (f"command would leave the workspace before a stop could end it (from "
+                        f"{np.round(start, 4).tolist()} m at {speed:.3g} m/s, {horizon:.3g} s and braking)")
+        return None
+
     def stop(self) -> ToolState:
+        self._persisting = np.zeros(3)
         self._last = self.robot.stop()
         return self._last
 
@@ -178,6 +233,7 @@ class SafetyRobot(Robot):
             raise self._trip(f"malformed move_to target {target.tolist()}")
         if not self._in_workspace(np.asarray(position, dtype=float)):
             raise self._trip(f"move_to target {np.asarray(position).tolist()} m outside the workspace")
+        self._persisting = np.zeros(3)  # moveL begins with a stop
         try:
             state = self.robot.move_to(position, quaternion)
         except RobotFault as error:
@@ -222,3 +278,8 @@ class SafetyRobot(Robot):
 
     def close(self) -> None:
         self.robot.close()
+
+
+def _squared_norm(vector: np.ndarray) -> float:
+    x, y, z = np.asarray(vector, dtype=float).tolist()
+    return x * x + y * y + z * z

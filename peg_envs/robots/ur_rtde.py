@@ -16,6 +16,7 @@ to the wrist (up when the peg hangs down), while a UR TCP's z axis points out of
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -43,6 +44,12 @@ class URRobot(Robot):
         the tool exerts; check on your arm by pushing the tool up by hand: the reported ``force[2]`` must rise
     :param tare_on_move: also zero the F/T sensor (``zeroFtSensor``) after every :meth:`move_to`; off by default
         because :class:`~peg_envs.real.PegRealEnv` calls :meth:`tare` itself at the start pose
+    :param controller_watchdog: seconds the UR controller waits for the next command before it ends the RTDE control
+        script, which stops the arm (``setWatchdog`` of ur_rtde, kicked by every command): this holds when the
+        server process dies without a word (``SIGKILL``, a crash, a cut cable), which its own watchdog cannot cover.
+        None: no controller-side watchdog. While it is on, :meth:`move_to` runs ``moveL`` asynchronously and keeps
+        kicking until the move ends; after an idle spell the script is uploaded again before the next motion
+    :param move_timeout: longest :meth:`move_to` (s) while the controller watchdog is on; the arm is stopped after it
     :param control: an ``rtde_control.RTDEControlInterface`` (or a stand-in with the same methods, for tests);
         None connects to ``host``
     :param receive: an ``rtde_receive.RTDEReceiveInterface`` (or a stand-in); None connects to ``host``
@@ -60,6 +67,8 @@ class URRobot(Robot):
         tool_quaternion: Sequence[float] = (0.0, 1.0, 0.0, 0.0),
         force_sign: float = 1.0,
         tare_on_move: bool = False,
+        controller_watchdog: float | None = 0.1,
+        move_timeout: float = 60.0,
         control: Any = None,
         receive: Any = None,
     ) -> None:
@@ -86,6 +95,14 @@ class URRobot(Robot):
         self.tare_on_move = tare_on_move
         if tcp_offset is not None:
             self.control.setTcp([float(value) for value in tcp_offset])
+        if controller_watchdog is not None and not (0.0 < controller_watchdog <= 10.0):
+            raise ValueError(f"controller_watchdog must be above 0 and at most 10 s, or None; got {controller_watchdog!r}")
+        self.move_timeout = move_timeout
+        # only where the interface offers it (ur_rtde 1.4 and later have setWatchdog and kickWatchdog)
+        self.controller_watchdog = controller_watchdog if callable(getattr(self.control, "setWatchdog", None)) else None
+        if self.controller_watchdog is not None:
+            self.control.setWatchdog(1.0 / self.controller_watchdog)
+        self._last_kick = time.monotonic()
 
     # --- conversions -------------------------------------------------------------------------------------
     def tool_to_tcp_pose(self, position: np.ndarray, quaternion: np.ndarray) -> list[float]:
@@ -120,8 +137,19 @@ class URRobot(Robot):
             time=float(self.receive.getTimestamp()),
         )
 
+    def _kick(self) -> None:
+        """Kick the controller's watchdog; after an idle spell longer than it, upload the script it ended again."""
+        if self.controller_watchdog is None:
+            return
+        now = time.monotonic()
+        if now - self._last_kick > self.controller_watchdog and not self.control.isProgramRunning():
+            self.control.reuploadScript()
+        self.control.kickWatchdog()
+        self._last_kick = now
+
     def command_twist(self, twist: np.ndarray) -> ToolState:
         self._check_safety()
+        self._kick()
         start = self.control.initPeriod()
         accepted = self.control.speedL([float(value) for value in twist], self.acceleration, 0.0)
         self.control.waitPeriod(start)
@@ -131,16 +159,39 @@ class URRobot(Robot):
 
     def stop(self) -> ToolState:
         self.control.speedStop(self.stop_acceleration)
+        if self.controller_watchdog is not None:
+            self.control.kickWatchdog()
+            self._last_kick = time.monotonic()
         return self.read_state()
 
     def move_to(self, position: np.ndarray, quaternion: np.ndarray) -> ToolState:
         self._check_safety()
+        self._kick()
         self.control.speedStop(self.stop_acceleration)
-        if not self.control.moveL(self.tool_to_tcp_pose(position, quaternion), self.move_speed, self.move_acceleration):
-            raise RobotFault("UR controller refused moveL (target unreachable or outside the safety limits?)")
+        pose = self.tool_to_tcp_pose(position, quaternion)
+        if self.controller_watchdog is None:
+            if not self.control.moveL(pose, self.move_speed, self.move_acceleration):
+                raise RobotFault("UR controller refused moveL (target unreachable or outside the safety limits?)")
+        else:
+            self._move_kicking(pose)
         if self.tare_on_move:
             self.tare()
         return self.read_state()
+
+    def _move_kicking(self, pose: list[float]) -> None:
+        """moveL, asynchronously, kicking the controller's watchdog each control period until the move ends: a
+        blocking moveL would starve the watchdog, which would end the script in mid-move."""
+        if not self.control.moveL(pose, self.move_speed, self.move_acceleration, True):
+            raise RobotFault("UR controller refused moveL (target unreachable or outside the safety limits?)")
+        deadline = time.monotonic() + self.move_timeout
+        while self.control.getAsyncOperationProgress() >= 0:  # below 0: no asynchronous operation running
+            if time.monotonic() > deadline:
+                self.control.speedStop(self.stop_acceleration)
+                raise RobotFault(f"moveL did not end within {self.move_timeout:g} s; stopped the arm")
+            self._check_safety()
+            self.control.kickWatchdog()
+            self._last_kick = time.monotonic()
+            time.sleep(self.control_period)
 
     def tare(self) -> None:
         """Zero the wrist F/T sensor; call at rest and free of contact."""

@@ -160,7 +160,7 @@ class HybridGoalReachEnv(gym.Env):
     Observation           ``{"observation": [p], "achieved_goal": [p], "desired_goal": [g]}``
     Action                ``Tuple(Discrete(2), Box(-1, 1, (1,)))``, layout ``(1, 0)``:
                           0 = move by ``step_size * x_0``; 1 = stay (no parameters)
-    Reward                0 when |p - g| < tolerance, else -1 (``compute_reward`` for relabelling)
+    Reward                0 when ``|p - g| < tolerance``, else -1 (``compute_reward`` for relabelling)
     Termination           when the goal is reached; truncation after ``max_steps``
     ====================  ==============================================================================
 
@@ -295,3 +295,106 @@ class HybridFormBanditEnv(gym.Env):
         else:
             reward = 1.0
         return self._observation(), reward, True, False, {"is_success": reward > 0.9}
+
+
+class HybridMultiDiscreteBanditEnv(gym.Env):
+    """One-step bandit with a ``Tuple((MultiDiscrete([2, 3]), Box(-1, 1, (2,))))`` action: two discrete choices and
+    two continuous parameters shared by them.
+
+    ====================  ==============================================================================
+    Observation           ``[one-hot(c_0) (2), one-hot(c_1) (3), t]``: the rewarding choices and a target t
+    Action                ``(array([k_0, k_1]), x)`` with ``x`` in ``[-1, 1]^2``
+    Reward                ``0.25 [k_0 == c_0] + 0.25 [k_1 == c_1] + 0.5 (1 - (|x_0 - t| + |x_1 + t|) / 4)``
+    Termination           after the single step
+    Optimal return        1.0 (a uniformly random policy averages about 0.55)
+    ====================  ==============================================================================
+
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    optimal_return = 1.0
+
+    def __init__(self, render_mode: str | None = None):
+        self.render_mode = render_mode
+        self.observation_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+        self.action_space = spaces.Tuple((spaces.MultiDiscrete([2, 3]), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)))
+        self._choices, self._target = (0, 0), 0.0
+
+    def _observation(self) -> np.ndarray:
+        obs = np.zeros(6, dtype=np.float32)
+        obs[self._choices[0]] = 1.0
+        obs[2 + self._choices[1]] = 1.0
+        obs[5] = self._target
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._choices = (int(self.np_random.integers(2)), int(self.np_random.integers(3)))
+        self._target = float(self.np_random.uniform(-1.0, 1.0))
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        discrete, x = action
+        discrete = np.asarray(discrete).reshape(-1)
+        x = np.asarray(x, dtype=np.float32).reshape(-1)
+        if discrete.shape != (2,) or x.shape != (2,) or not self.action_space.contains((discrete.astype(np.int64), x)):
+            raise ValueError(f"Invalid action {action!r} for {self.action_space}")
+        t = self._target
+        reward = 0.25 * float(discrete[0] == self._choices[0]) + 0.25 * float(discrete[1] == self._choices[1])
+        reward += 0.5 * (1.0 - (abs(float(x[0]) - t) + abs(float(x[1]) + t)) / 4.0)
+        return self._observation(), reward, True, False, {"is_success": reward > 0.95}
+
+
+class MaskedActionError(RuntimeError):
+    """A masked (invalid) discrete action was executed."""
+
+
+class HybridMaskedBanditEnv(gym.Env):
+    """:class:`HybridBanditEnv` with invalid-action masks: in each episode one of the two wrong discrete actions is
+    masked, and executing a masked action raises :class:`MaskedActionError` (so a test fails if one is ever executed).
+
+    ====================  ==============================================================================
+    Observation           ``[one-hot(c) (3), t, mask (3)]``: the rewarding action, the target, the mask
+    Action                ``Tuple(Discrete(3), Box(-1, 1, (3,)))``, layout ``(1, 2, 0)``
+    ``action_masks()``    ``mask``: True for c and for one of the two other actions
+    Reward                as HybridBanditEnv
+    Termination           after the single step
+    Optimal return        1.0 (over the valid actions)
+    ====================  ==============================================================================
+
+    :param render_mode: unused, for the Gymnasium API
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    action_parameter_sizes = (1, 2, 0)
+    optimal_return = 1.0
+
+    def __init__(self, render_mode: str | None = None):
+        self.render_mode = render_mode
+        self.observation_space = spaces.Box(-1.0, 1.0, (7,), dtype=np.float32)
+        self.action_space = spaces.Tuple((spaces.Discrete(3), spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)))
+        self._bandit = HybridBanditEnv()
+        self._mask = np.ones(3, dtype=bool)
+
+    def action_masks(self) -> np.ndarray:
+        """The valid discrete actions of the current state."""
+        return self._mask.copy()
+
+    def _observation(self, bandit_obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([bandit_obs, self._mask.astype(np.float32)])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        obs, info = self._bandit.reset(seed=int(self.np_random.integers(2**31)))
+        others = [k for k in range(3) if k != self._bandit._choice]
+        self._mask = np.ones(3, dtype=bool)
+        self._mask[others[int(self.np_random.integers(2))]] = False
+        return self._observation(obs), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        k = int(action[0])
+        if not self._mask[k]:
+            raise MaskedActionError(f"masked action {k} executed (mask {self._mask})")
+        obs, reward, terminated, truncated, info = self._bandit.step(action)
+        return self._observation(obs), reward, terminated, truncated, {**info, "action_mask": self._mask.copy()}

@@ -25,17 +25,15 @@ import copy
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-import numpy as np
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import RolloutReturn, TrainFreq, TrainFrequencyUnit
-from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecEnvWrapper, VecNormalize
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-__all__ = ["EnvStepRunner", "check_overlap_settings", "collect_rollouts_overlapped", "overlap_mode"]
+__all__ = ["EnvStepRunner", "OverlapMixin", "check_overlap_settings", "overlap_mode"]
 
 
 def _base_vec_env(env: VecEnv) -> VecEnv:
@@ -145,70 +143,107 @@ def _train_during_step(algo: OffPolicyAlgorithm, runner: EnvStepRunner, actions:
     return runner.wait()
 
 
-def collect_rollouts_overlapped(
-    algo: OffPolicyAlgorithm,
-    runner: EnvStepRunner,
-    env: VecEnv,
-    callback: BaseCallback,
-    train_freq: TrainFreq,
-    replay_buffer: ReplayBuffer,
-    action_noise: ActionNoise | None = None,
-    learning_starts: int = 0,
-    log_interval: int | None = None,
-) -> tuple[RolloutReturn, bool]:
-    """SB3's ``OffPolicyAlgorithm.collect_rollouts`` (stable-baselines3 2.x), with the gradient steps that ``learn``
-    would run after this rollout run during its last env step instead.
+class _OverlappedVecEnv(VecEnvWrapper):
+    """The VecEnv that SB3's ``collect_rollouts`` steps in an overlapped rollout: the rollout's last ``step``, when
+    ``learn`` would train after it, runs the gradient steps while the env computes it; every other step is the env's.
+    The rest of SB3's loop runs unchanged.
+
+    :param algo: the algorithm whose rollout this is
+    :param runner: what steps the env concurrently
+    """
+
+    # Set by rollout(), which the algorithm calls before each rollout.
+    train_freq: TrainFreq
+    learning_starts: int
+    replay_buffer: ReplayBuffer
+    num_collected_steps: int
+    trained: bool
+
+    def __init__(self, algo: OffPolicyAlgorithm, runner: EnvStepRunner):
+        super().__init__(runner.env)
+        self.algo, self.runner = algo, runner
+
+    def rollout(self, train_freq: TrainFreq, learning_starts: int, replay_buffer: ReplayBuffer) -> None:
+        """Start counting the steps of a new rollout, and whether its gradient steps ran (``trained``)."""
+        self.train_freq, self.learning_starts, self.replay_buffer = train_freq, learning_starts, replay_buffer
+        self.num_collected_steps, self.trained = 0, False
+
+    def step(self, actions: Any) -> VecEnvStepReturn:
+        algo, num_envs = self.algo, self.venv.num_envs
+        # The same decision as OffPolicyAlgorithm.learn's after the rollout, taken before its last step.
+        last_step = self.num_collected_steps + 1 == self.train_freq.frequency
+        gradient_steps = algo.gradient_steps if algo.gradient_steps >= 0 else (self.num_collected_steps + 1) * num_envs
+        trains = last_step and algo.num_timesteps + num_envs > self.learning_starts and gradient_steps > 0
+        self.num_collected_steps += 1
+        if trains and self.replay_buffer.size() > 0:
+            self.trained = True
+            return _train_during_step(algo, self.runner, actions, gradient_steps)
+        return self.venv.step(actions)
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+
+class OverlapMixin(OffPolicyAlgorithm):
+    """The ``overlap_env_steps`` option of an off-policy algorithm: its ``collect_rollouts`` runs the gradient steps
+    that ``learn`` would run after a rollout during the rollout's last env step instead.
 
     They run there when ``learn`` would run them (past ``learning_starts``, ``gradient_steps`` != 0), except when
     the replay buffer is still empty (the first gradient steps of a run with ``learning_starts=0``, or of one
     resumed without its buffer): then nothing is overlapped and ``learn`` runs them after the rollout as usual. A
     callback that stops training at the last env step stops it after those gradient steps have run (SB3's loop
-    would skip them).
-
-    :return: the rollout's ``RolloutReturn`` and whether its gradient steps have already been run
+    would skip them). The algorithm's ``train`` must return at once when :meth:`_train_ran_in_rollout` says so.
     """
-    algo.policy.set_training_mode(False)
-    num_collected_steps, num_collected_episodes = 0, 0
-    assert isinstance(env, VecEnv), "You must pass a VecEnv"
-    assert train_freq.frequency > 0, "Should at least collect one step or episode."
-    check_overlap_settings(train_freq)
-    trained = False
 
-    callback.on_rollout_start()
-    continue_training = True
-    while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
-        actions, buffer_actions = algo._sample_action(learning_starts, action_noise, env.num_envs)
+    overlap_env_steps: bool
 
-        # The same decision as OffPolicyAlgorithm.learn's after the rollout, taken before its last step.
-        last_step = num_collected_steps + 1 == train_freq.frequency
-        gradient_steps = algo.gradient_steps if algo.gradient_steps >= 0 else (num_collected_steps + 1) * env.num_envs
-        trains = last_step and algo.num_timesteps + env.num_envs > learning_starts and gradient_steps > 0
-        if trains and replay_buffer.size() > 0:
-            new_obs, rewards, dones, infos = _train_during_step(algo, runner, actions, gradient_steps)
-            trained = True
-        else:
-            new_obs, rewards, dones, infos = env.step(actions)
+    def _init_overlap(self, overlap_env_steps: bool) -> None:
+        self.overlap_env_steps = overlap_env_steps
+        self._overlap_runner: EnvStepRunner | None = None
+        self._overlap_env: _OverlappedVecEnv | None = None
+        #: set by an overlapped rollout whose gradient steps already ran, so that learn()'s own train call is skipped
+        self._overlap_trained = False
 
-        algo.num_timesteps += env.num_envs
-        num_collected_steps += 1
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        self._overlap_trained = False
+        if not self.overlap_env_steps:
+            return super().collect_rollouts(
+                env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+            )
+        check_overlap_settings(train_freq)
+        overlapped = self._overlap_env
+        if overlapped is None or self._overlap_runner is None or self._overlap_runner.env is not env:
+            self._close_overlap()
+            self._overlap_runner = EnvStepRunner(env)
+            overlapped = self._overlap_env = _OverlappedVecEnv(self, self._overlap_runner)
+        overlapped.rollout(train_freq, learning_starts, replay_buffer)
+        rollout = super().collect_rollouts(
+            overlapped, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
+        self._overlap_trained = overlapped.trained
+        return rollout
 
-        callback.update_locals(locals())
-        if not callback.on_step():
-            return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False), trained
+    def _train_ran_in_rollout(self) -> bool:
+        """Whether the gradient steps of the rollout just collected already ran (then ``train`` must skip them);
+        consumes the answer."""
+        trained, self._overlap_trained = self._overlap_trained, False
+        return trained
 
-        algo._update_info_buffer(infos, dones)
-        algo._store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)  # type: ignore[arg-type]
-        algo._update_current_progress_remaining(algo.num_timesteps, algo._total_timesteps)
-        algo._on_step()
-
-        for idx, done in enumerate(np.asarray(dones)):
-            if done:
-                num_collected_episodes += 1
-                algo._episode_num += 1
-                if action_noise is not None:
-                    kwargs = dict(indices=[idx]) if env.num_envs > 1 else {}
-                    action_noise.reset(**kwargs)
-                if log_interval is not None and algo._episode_num % log_interval == 0:
-                    algo.dump_logs()
-    callback.on_rollout_end()
-    return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training), trained
+    def _close_overlap(self) -> None:
+        """Stop the overlap: no thread outlives a run, and a stopped run leaves no skip for a later ``train`` call."""
+        self._overlap_trained = False
+        runner, self._overlap_runner, self._overlap_env = getattr(self, "_overlap_runner", None), None, None
+        if runner is not None:
+            runner.close()

@@ -375,3 +375,107 @@ def check_hybrid_action(action: Any, layout: HybridActionLayout) -> FlatHybridAc
     if not np.all(np.isfinite(x)):
         raise HybridActionSpaceError(f"Parameters x must be finite, got {x}")
     return k, x
+
+
+@dataclass(frozen=True, eq=False)
+class HybridActionHeads:
+    """The heads of a stochastic hybrid policy (HPPO): one or more categorical heads over the discrete part and one
+    Gaussian over the scaled parameters, and the conversion of a sampled action to the env's form.
+
+    Built by :func:`hybrid_action_heads` for the three forms of :class:`HybridActionForm` (one head of ``K`` choices,
+    the parameters each discrete action owns given by the layout) and for ``Tuple((MultiDiscrete(nvec), Box(P)))``
+    (one head per entry of ``nvec``, and the ``P`` parameters shared by all discrete choices: all of them enter every
+    action's log-probability).
+
+    :param discrete_sizes: the number of choices of each categorical head: ``(K,)``, or ``nvec``
+    :param low: lower bounds of the parameters, shape (P,)
+    :param high: upper bounds of the parameters, shape (P,)
+    :param form: the action form (one Discrete head), or ``None`` for ``Tuple((MultiDiscrete, Box))``
+    :param box: the parameter Box of a ``Tuple((MultiDiscrete, Box))`` space (``None`` otherwise)
+    """
+
+    discrete_sizes: tuple[int, ...]
+    low: np.ndarray
+    high: np.ndarray
+    form: HybridActionForm | None = None
+    box: spaces.Box | None = None
+
+    @property
+    def n_heads(self) -> int:
+        """Number of categorical heads (1 for a Discrete part)."""
+        return len(self.discrete_sizes)
+
+    @property
+    def n_parameters(self) -> int:
+        """Total number P of continuous parameters."""
+        return int(self.low.shape[0])
+
+    @property
+    def mask_size(self) -> int:
+        """Length of an action mask: the sum of the heads' sizes (sb3-contrib's convention for MultiDiscrete)."""
+        return int(sum(self.discrete_sizes))
+
+    def parameter_owners(self) -> np.ndarray | None:
+        """(K, P) float matrix, row k marking the parameters discrete action k owns (one head); ``None`` where every
+        parameter belongs to every discrete choice (``MultiDiscrete``)."""
+        return None if self.form is None else self.form.layout.parameter_mask()
+
+    def scale(self, parameters: np.ndarray) -> np.ndarray:
+        """Map parameters from ``[low, high]`` to ``[-1, 1]`` (any leading batch shape)."""
+        return 2.0 * (parameters - self.low) / (self.high - self.low) - 1.0
+
+    def unscale(self, scaled: np.ndarray) -> np.ndarray:
+        """Map parameters from ``[-1, 1]`` back to ``[low, high]`` (any leading batch shape)."""
+        return self.low + 0.5 * (scaled + 1.0) * (self.high - self.low)
+
+    def to_env(self, discrete: np.ndarray, parameters: np.ndarray) -> Any:
+        """Write one action in the env's form.
+
+        :param discrete: the choice of each head, shape (n_heads,)
+        :param parameters: all parameters in the env's units, float32 of shape (P,), within bounds
+        """
+        if self.form is not None:
+            return self.form.to_env(int(discrete[0]), parameters)
+        assert self.box is not None
+        return np.asarray(discrete, dtype=np.int64), np.clip(parameters.astype(self.box.dtype), self.box.low, self.box.high)
+
+
+def is_multi_discrete_hybrid(action_space: spaces.Space) -> bool:
+    """Whether ``action_space`` is written ``Tuple((MultiDiscrete(nvec), Box))``.
+
+    :param action_space: the space
+    """
+    return (
+        isinstance(action_space, spaces.Tuple)
+        and len(action_space.spaces) == 2
+        and isinstance(action_space.spaces[0], spaces.MultiDiscrete)
+    )
+
+
+def hybrid_action_heads(action_space: spaces.Space, parameter_sizes: Sequence[int] | None = None) -> HybridActionHeads:
+    """Validate a hybrid action space for a stochastic policy: any of the three forms, or
+    ``Tuple((MultiDiscrete(nvec), Box(low, high, (P,))))``; return its heads.
+
+    :param action_space: the space to check
+    :param parameter_sizes: the layout (see :func:`hybrid_action_form`); not used with a ``MultiDiscrete`` part
+    :raises HybridActionSpaceError: naming what is wrong
+    """
+    if is_multi_discrete_hybrid(action_space):
+        multi, box = action_space.spaces  # type: ignore[attr-defined]
+        if len(multi.nvec.shape) != 1:
+            raise HybridActionSpaceError(f"The MultiDiscrete part must be one-dimensional, got nvec shape {multi.nvec.shape}")
+        if np.any(multi.start != 0):
+            raise HybridActionSpaceError(f"The MultiDiscrete part must start at 0, got start={multi.start}")
+        if not isinstance(box, spaces.Box):
+            raise HybridActionSpaceError(f"The second element of Tuple((MultiDiscrete, Box)) must be a Box, got {box!r}")
+        box = _check_box(box, "The parameter Box", floating=False)
+        if parameter_sizes is not None:
+            raise HybridActionSpaceError(
+                f"`{LAYOUT_ATTRIBUTE}` has no meaning for Tuple((MultiDiscrete, Box)): its parameters are shared by all"
+                " choices"
+            )
+        return HybridActionHeads(
+            tuple(int(n) for n in multi.nvec), box.low.astype(np.float32), box.high.astype(np.float32), None, box
+        )
+    form = hybrid_action_form(action_space, parameter_sizes)
+    return HybridActionHeads((form.layout.n_discrete,), form.layout.low, form.layout.high, form)

@@ -2,35 +2,32 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule, get_parameters_by_name, update_learning_rate
-from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from sb3_hybrid.common import fastpath
 from sb3_hybrid.common.buffers import (
-    HybridDictReplayBuffer,
-    HybridNStepReplayBuffer,
-    HybridReplayBuffer,
+    enable_next_action_masks,
     encode_buffer_actions,
-    hybrid_buffer_class,
+    hybrid_replay_buffer_class,
     split_buffer_actions,
+    store_next_action_masks,
 )
-from sb3_hybrid.common.optim import step_optimizer, zero_grad
-from sb3_hybrid.common.overlap import EnvStepRunner, check_overlap_settings, collect_rollouts_overlapped
-from sb3_hybrid.common.policies import HybridCritic, HybridPolicy, ParameterActor, upgrade_critic_optimizer_state
+from sb3_hybrid.common.masks import INFO_MASK_KEY, check_action_masks, get_action_masks, is_masking_supported
+from sb3_hybrid.common.overlap import OverlapMixin, check_overlap_settings
 from sb3_hybrid.common.spaces import (
     LAYOUT_ATTRIBUTE,
     FlatHybridAction,
@@ -40,8 +37,11 @@ from sb3_hybrid.common.spaces import (
     declared_parameter_sizes,
     hybrid_action_form,
 )
-from sb3_hybrid.common.utils import EpisodeLinearSchedule, clip_grad_norm_, soft_update
-from sb3_hybrid.tsmpdqn.policies import MlpPolicy, MultiInputPolicy
+from sb3_hybrid.common.utils import EpisodeLinearSchedule, clip_grad_norm_, episode_step_limit, soft_update
+from sb3_hybrid.tsmpdqn.compiled import CompiledUpdatesMixin
+from sb3_hybrid.tsmpdqn.fine_tuning import FineTuningMixin
+from sb3_hybrid.tsmpdqn.policies import HybridCritic, HybridPolicy, MlpPolicy, MultiInputPolicy, ParameterActor
+from sb3_hybrid.tsmpdqn.upgrade import upgrade_saved_parameters
 
 SelfTSMPDQN = TypeVar("SelfTSMPDQN", bound="TSMPDQN")
 
@@ -52,7 +52,7 @@ HybridAction = FlatHybridAction
 _POLICY_ARGUMENTS = ("n_critics", "multi_pass", "parameter_bounding", "noise_clip", "action_parameter_sizes")
 
 
-class TSMPDQN(OffPolicyAlgorithm):
+class TSMPDQN(FineTuningMixin, OverlapMixin, CompiledUpdatesMixin, OffPolicyAlgorithm):
     """
     Twin-Smoothed Multi-Pass Deep Q-Network (TS-MP-DQN) for hybrid (parameterized) action spaces.
 
@@ -96,8 +96,20 @@ class TSMPDQN(OffPolicyAlgorithm):
     :param exploration_final_eps: final epsilon
     :param policy_noise_initial: standard deviation sigma of the smoothing noise at the first episode, in
         scaled units (paper: 0.2)
-    :param policy_noise_final: sigma after ``policy_noise_decay_episodes`` episodes (paper: 0)
-    :param policy_noise_decay_episodes: episodes over which sigma decays linearly (paper: 10,000 trajectories)
+    :param policy_noise_final: sigma at the end of the decay (paper: 0)
+    :param policy_noise_decay_episodes: episodes over which sigma decays linearly, whatever the budget (the paper's
+        form: 10,000 trajectories); ``None`` (default): the decay follows the budget, see
+        ``policy_noise_decay_fraction``. Models saved before the fraction existed hold an integer here and keep
+        their absolute schedule when loaded
+    :param policy_noise_decay_fraction: used when ``policy_noise_decay_episodes`` is ``None``: the fraction of each
+        ``learn()`` budget over which sigma decays, as ``exploration_fraction`` is for epsilon, counted in
+        episodes-equivalent: sigma reaches ``policy_noise_final`` after ``fraction * total_timesteps / H``
+        episodes, with H the env's episode limit (``spec.max_episode_steps``, or an integer ``max_steps``
+        attribute as the peg envs have). The decay still counts episodes, as the paper's does, so episodes cut
+        short by successes make it end sooner within the budget; 1.0 at 200,000 steps and H = 20 is the paper's
+        10,000 trajectories, at 30,000 steps 1,500 episodes. For an env without an episode limit the fraction
+        counts timesteps (the progress of ``learn()``). With ``reset_num_timesteps=False`` the budget is the
+        total count, as SB3's progress is
     :param noise_clip: clip c of the smoothing noise, scaled units (paper: e^-2)
     :param target_policy_noise: sigma of the smoothing noise in the Q target; ``None`` uses the decaying
         acting sigma, as the paper does (TD3 instead keeps a constant 0.2)
@@ -127,9 +139,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         to 0 when that run starts. Meant for RL Zoo, which loads ``-i model.zip`` with the hyperparameters
     :param compile_updates: run the gradient step's no-grad tensor work on the Q-networks (the Q target, the
         hand-written passes of the Q regression and of the actor loss's dQ/dx) through :func:`torch.compile`
-        (the actor's own passes stay eager); the first ``train`` call compiles it
-        (about 15 s on 2 CPU cores, and a C++ compiler is needed on CPU), which pays only in long runs; see the
-        README's benchmark section for what it gains
+        (the actor's own passes stay eager); the first ``train`` call compiles it (seconds, and a C++ compiler is
+        needed on CPU), which pays only in long runs
     :param overlap_env_steps: run each env step concurrently with the gradient steps that follow it (in the env's
         process with a SubprocVecEnv, else in a background thread), so they sample the replay buffer one transition
         behind; needs ``train_freq`` in steps; see :mod:`sb3_hybrid.common.overlap`
@@ -170,7 +181,8 @@ class TSMPDQN(OffPolicyAlgorithm):
         exploration_final_eps: float = 0.05,
         policy_noise_initial: float = 0.2,
         policy_noise_final: float = 0.0,
-        policy_noise_decay_episodes: int = 10_000,
+        policy_noise_decay_episodes: int | None = None,
+        policy_noise_decay_fraction: float = 1.0,
         noise_clip: float = float(np.exp(-2.0)),
         target_policy_noise: float | None = None,
         smooth_actor_loss: bool = True,
@@ -225,7 +237,10 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.exploration_final_eps = exploration_final_eps
         self.policy_noise_initial = policy_noise_initial
         self.policy_noise_final = policy_noise_final
+        if not (math.isfinite(policy_noise_decay_fraction) and policy_noise_decay_fraction >= 0):
+            raise ValueError(f"policy_noise_decay_fraction must be finite and >= 0, got {policy_noise_decay_fraction}")
         self.policy_noise_decay_episodes = policy_noise_decay_episodes
+        self.policy_noise_decay_fraction = policy_noise_decay_fraction
         self.noise_clip = noise_clip
         self.target_policy_noise = target_policy_noise
         self.smooth_actor_loss = smooth_actor_loss
@@ -239,19 +254,9 @@ class TSMPDQN(OffPolicyAlgorithm):
         # Current values of the two exploration schedules, updated after every env step.
         self.exploration_rate = exploration_initial_eps
         self.policy_noise = policy_noise_initial
-        #: while True, ``train`` leaves the Q-networks and their targets untouched (no gradient step, no soft
-        #: update) and trains the actor alone against the frozen Q_1: the first phase of :func:`sb3_hybrid.fine_tune`
-        self.critics_frozen = False
-        self.fine_tune_actor_steps = fine_tune_actor_steps
-        self.compile_updates = compile_updates
-        self._compiled_q_target: Any = None
-        self.overlap_env_steps = overlap_env_steps
-        self._overlap_runner: EnvStepRunner | None = None
-        #: set by an overlapped rollout whose gradient steps already ran, so that learn()'s own train call is skipped
-        self._overlap_trained = False
-        #: ``num_timesteps`` after which a fine-tuning run unfreezes the critics (``None``: no such run pending);
-        #: saved with the model, so that a run saved in its actor-only phase resumes correctly
-        self._critics_unfreeze_at: int | None = None
+        self._init_fine_tuning(fine_tune_actor_steps)
+        self._init_compiled_updates(compile_updates)
+        self._init_overlap(overlap_env_steps)
 
         if _init_setup_model:
             self._setup_model()
@@ -280,36 +285,18 @@ class TSMPDQN(OffPolicyAlgorithm):
             "action_form": self.action_form,
         }
 
-    def _resolve_replay_buffer_class(self) -> None:
-        """Set ``replay_buffer_class`` (and the n-step kwargs) to a hybrid buffer before SB3's ``_setup_model`` builds
-        it: SB3's own buffers size their actions from the action space, which a Tuple does not have."""
-        if self.replay_buffer_class is None:
-            if isinstance(self.observation_space, spaces.Dict):
-                if self.n_steps > 1:
-                    raise ValueError("n-step returns are not supported for Dict observation spaces (as in SB3)")
-                self.replay_buffer_class = HybridDictReplayBuffer
-            elif self.n_steps > 1:
-                self.replay_buffer_class = HybridNStepReplayBuffer
-                self.replay_buffer_kwargs.update({"n_steps": self.n_steps, "gamma": self.gamma})
-            else:
-                self.replay_buffer_class = HybridReplayBuffer
-        else:
-            if self.n_steps > 1:
-                warnings.warn(
-                    f"n_steps={self.n_steps} is ignored with a custom replay_buffer_class (as in SB3): pass "
-                    f'replay_buffer_kwargs={{"n_steps": {self.n_steps}, "gamma": {self.gamma}}} to a n-step buffer'
-                )
-            self.replay_buffer_class = hybrid_buffer_class(self.replay_buffer_class)
-        if self.replay_buffer is None and issubclass(self.replay_buffer_class, HerReplayBuffer) and self.env is None:
-            raise ValueError("HerReplayBuffer needs an environment")
-
     def _setup_model(self) -> None:
         # Built once, here, and handed down: the policy takes the form, the actor and the critic its layout. Rebuilt
         # from the saved action space on load, so a model loaded without an env acts in the env's form.
         self.action_form = self._resolve_action_form()
         self.layout = self.action_form.layout
         self.action_parameter_sizes = self.layout.parameter_sizes
-        self._resolve_replay_buffer_class()
+        # SB3's own buffers size their actions from the action space, which a Tuple does not have.
+        self.replay_buffer_class = hybrid_replay_buffer_class(
+            self.replay_buffer_class, self.replay_buffer_kwargs, self.observation_space, self.n_steps, self.gamma
+        )
+        if self.replay_buffer is None and issubclass(self.replay_buffer_class, HerReplayBuffer) and self.env is None:
+            raise ValueError("HerReplayBuffer needs an environment")
         # SB3 builds the policy from policy_kwargs; for that call they also carry the algorithm's own arguments, so
         # that what is saved stays what the user passed (the arguments are saved as the algorithm's attributes).
         user_policy_kwargs = self.policy_kwargs
@@ -333,9 +320,46 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
-        self.policy_noise_schedule = EpisodeLinearSchedule(
-            self.policy_noise_initial, self.policy_noise_final, self.policy_noise_decay_episodes
+        self.policy_noise_schedule = self._make_policy_noise_schedule()
+
+    def _make_policy_noise_schedule(self) -> EpisodeLinearSchedule | LinearSchedule:
+        """sigma's schedule: an :class:`EpisodeLinearSchedule` (called with the episode count), or, for a
+        budget-relative decay on an env without an episode limit, a :class:`LinearSchedule` of the progress."""
+        initial, final = self.policy_noise_initial, self.policy_noise_final
+        if self.policy_noise_decay_episodes is not None:
+            return EpisodeLinearSchedule(initial, final, self.policy_noise_decay_episodes)
+        fraction = self.policy_noise_decay_fraction
+        if self._total_timesteps <= 0:
+            # No learn() budget yet: the initial sigma, until _setup_learn builds the schedule of the call's budget.
+            return EpisodeLinearSchedule(initial, final, math.inf)
+        horizon = episode_step_limit(self.env) if self.env is not None else None
+        if horizon is None:
+            if fraction <= 0:
+                return EpisodeLinearSchedule(initial, final, 0)
+            return LinearSchedule(initial, final, fraction)
+        return EpisodeLinearSchedule(initial, final, fraction * self._total_timesteps / horizon)
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        # Masks are read only from an env that defines action_masks(); without one nothing below runs.
+        self._use_action_masks = is_masking_supported(self.env)
+        if self._use_action_masks:
+            if self.overlap_env_steps:
+                raise NotImplementedError("Action masks are not supported with overlap_env_steps=True")
+            assert self.replay_buffer is not None
+            enable_next_action_masks(self.replay_buffer, self.layout.n_discrete)
+        total_timesteps, callback = super()._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
+        # A budget-relative sigma decay spans this call's budget (SB3's total count when the count continues).
+        self.policy_noise_schedule = self._make_policy_noise_schedule()
+        return total_timesteps, callback
 
     def _target_update_tensors(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
         """The (source, target) tensors that a soft update averages: the critics' only while they are not frozen."""
@@ -372,26 +396,38 @@ class TSMPDQN(OffPolicyAlgorithm):
 
     def _on_step(self) -> None:
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
-        self.policy_noise = self.policy_noise_schedule(self._episode_num)
+        schedule = self.policy_noise_schedule
+        if isinstance(schedule, EpisodeLinearSchedule):
+            self.policy_noise = schedule(self._episode_num)
+        else:
+            self.policy_noise = schedule(self._current_progress_remaining)
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
         self.logger.record("rollout/policy_noise", self.policy_noise)
 
-    def _random_action(self) -> HybridAction:
+    def _random_action(self, mask: np.ndarray | None = None) -> HybridAction:
         # Drawn from the env's own space (seeded with the model; each per-action Box within its bounds), then flat.
-        return self.action_form.to_flat(self.action_space.sample())
+        k, x = self.action_form.to_flat(self.action_space.sample())
+        if mask is None:
+            return k, x
+        # A valid k only, drawn from the Discrete part's own generator.
+        return int(self.action_space.spaces[0].sample(mask=mask.astype(np.int8))), x  # type: ignore[attr-defined]
 
-    def _explore(self, action: HybridAction) -> HybridAction:
+    def _explore(self, action: HybridAction, mask: np.ndarray | None = None) -> HybridAction:
         if np.random.rand() >= self.exploration_rate:
             return action
         if self.random_parameters_on_explore:
-            return self._random_action()
+            return self._random_action(mask)
+        if mask is not None:
+            return int(np.random.choice(np.flatnonzero(mask))), action[1]
         return int(np.random.randint(self.layout.n_discrete)), action[1]
 
     def _predict_flat(
-        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray | None = None
     ) -> tuple[list[HybridAction], bool]:
         """The policy's flat actions, smoothed with the current sigma and epsilon-greedy over k unless deterministic,
-        and whether it was a batch."""
+        and whether it was a batch; with ``action_masks`` every choice of k (greedy and random) is a valid one."""
+        if action_masks is not None:
+            return self._predict_flat_masked(observation, deterministic, action_masks)
         if deterministic:
             return self.policy.predict_flat(observation)
         actions, vectorized_env = self.policy.predict_flat(observation, self.policy_noise, self.noise_clip)
@@ -399,12 +435,68 @@ class TSMPDQN(OffPolicyAlgorithm):
             return actions, vectorized_env
         return [self._explore(a) for a in actions], vectorized_env
 
+    def _predict_flat_masked(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray
+    ) -> tuple[list[HybridAction], bool]:
+        if deterministic:
+            return self.policy.predict_flat(observation, action_masks=action_masks)
+        actions, vectorized_env = self.policy.predict_flat(
+            observation, self.policy_noise, self.noise_clip, action_masks=action_masks
+        )
+        masks = check_action_masks(action_masks, (self.layout.n_discrete,), len(actions))
+        if self.exploration_rate <= 0:
+            return actions, vectorized_env
+        return [self._explore(a, m) for a, m in zip(actions, masks, strict=True)], vectorized_env
+
+    def _env_action_masks(self) -> np.ndarray | None:
+        """The masks of the training envs' current states, or ``None`` when they define no ``action_masks()``."""
+        if not self.__dict__.get("_use_action_masks", False):
+            return None
+        assert self.env is not None
+        return check_action_masks(get_action_masks(self.env), (self.layout.n_discrete,), self.env.num_envs)
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        if self.__dict__.get("_use_action_masks", False):
+            store_next_action_masks(replay_buffer, self._next_action_masks(dones, infos))
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _next_action_masks(self, dones: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+        """The masks of the states each env's step ended in: the env's current masks, except where an episode ended
+        (the env has reset): there the step's ``info["action_mask"]``; without it, all True (a terminal state is never
+        bootstrapped, a time-out warns once)."""
+        masks = self._env_action_masks()
+        assert masks is not None
+        masks = masks.copy()
+        for i, done in enumerate(dones):
+            if not done:
+                continue
+            if infos[i].get(INFO_MASK_KEY) is not None:
+                masks[i] = check_action_masks(infos[i][INFO_MASK_KEY], (self.layout.n_discrete,), 1)[0]
+                continue
+            masks[i] = True
+            if infos[i].get("TimeLimit.truncated", False) and not self.__dict__.get("_warned_timeout_mask", False):
+                self._warned_timeout_mask = True
+                warnings.warn(
+                    f"An episode was truncated and the step's info has no {INFO_MASK_KEY!r}: the Q target bootstraps over "
+                    f"all discrete actions of its last state. Put the last state's mask into info[{INFO_MASK_KEY!r}]."
+                )
+        return masks
+
     def predict(  # type: ignore[override]
         self,
         observation: np.ndarray | dict[str, np.ndarray],
         state: tuple[np.ndarray, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
+        action_masks: np.ndarray | None = None,
     ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
         """Get one action for one observation, or a list of per-env actions for a batch of observations, each in
         the env's form: ``(k, x)`` for a flat action space, ``(k, (x_0, ..., x_{K-1}))`` for a nested one,
@@ -416,20 +508,26 @@ class TSMPDQN(OffPolicyAlgorithm):
         :param state: unused (no recurrent policies)
         :param episode_start: unused
         :param deterministic: greedy k at the actor's parameters, without noise
+        :param action_masks: one mask or a batch of masks over the K discrete actions (``True``: valid), as
+            sb3-contrib's MaskablePPO takes them: the greedy and the epsilon-random k are valid ones
         :return: the action(s) and the (unchanged) state
         """
-        actions, vectorized_env = self._predict_flat(observation, deterministic)
+        actions, vectorized_env = self._predict_flat(observation, deterministic, action_masks)
         env_actions = [self.action_form.to_env(k, x) for k, x in actions]
         return (env_actions if vectorized_env else env_actions[0]), state
 
     def _sample_action(  # type: ignore[override]
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
     ) -> tuple[list[Any], np.ndarray]:
+        masks = self._env_action_masks()
         if self.num_timesteps < learning_starts:
-            actions = [self._random_action() for _ in range(n_envs)]
+            if masks is None:
+                actions = [self._random_action() for _ in range(n_envs)]
+            else:
+                actions = [self._random_action(mask) for mask in masks]
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
-            actions, _ = self._predict_flat(self._last_obs, deterministic=False)  # type: ignore[arg-type]
+            actions, _ = self._predict_flat(self._last_obs, deterministic=False, action_masks=masks)  # type: ignore[arg-type]
         discrete = np.array([k for k, _ in actions])
         scaled = np.clip(self.layout.scale(np.stack([x for _, x in actions])), -1.0, 1.0)
         # The env steps with its own form; the buffer keeps the flat row.
@@ -464,12 +562,14 @@ class TSMPDQN(OffPolicyAlgorithm):
         :param observations: the batch's observations
         :param actor_parameters: the actor's trainable tensors (the features extractor's too, when it has weights)
         """
-        zero_grad(self.actor.optimizer)
+        fastpath.zero_grad(self.actor.optimizer)
         if self.actor.manual_gradients:
-            # A plain MLP: its backward written out (the same matmuls autograd runs, without its graph).
-            parameters, saved = self.actor.forward_saving(observations)
+            # The same matmuls as autograd's backward, without its graph.
+            with th.no_grad():
+                features = self.actor.extract_features(observations, self.actor.features_extractor)
+            parameters, saved = fastpath.mlp_forward_saving(self.actor.mu, features)
             output_grad, objective = self._actor_output_gradient(observations, parameters)
-            self.actor.backward_saved(saved, output_grad)
+            fastpath.mlp_backward_saved(self.actor.mu, saved, output_grad)
             return objective
         parameters = self.actor(observations)
         output_grad, objective = self._actor_output_gradient(observations, parameters.detach())
@@ -478,50 +578,27 @@ class TSMPDQN(OffPolicyAlgorithm):
 
     @th.no_grad()
     def _q_target(
-        self, rewards: th.Tensor, dones: th.Tensor, next_observations: Any, discounts: th.Tensor | float, noise_std: float
+        self,
+        rewards: th.Tensor,
+        dones: th.Tensor,
+        next_observations: Any,
+        discounts: th.Tensor | float,
+        noise_std: float,
+        next_action_masks: th.Tensor | None = None,
     ) -> th.Tensor:
-        """Clipped double-Q target ``r + discount (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))``, shape (B, 1)."""
+        """Clipped double-Q target ``r + discount (1 - d) min_i max_k Q'_i(s', k, x'_k(s'))``, shape (B, 1); with
+        ``next_action_masks`` (B, K) the max runs over the valid actions of s' only."""
         next_parameters = self.policy.smooth(self.actor_target(next_observations), noise_std, self.noise_clip)
         # The max over k is taken inside each target network (n, B, K), then the minimum across networks.
-        next_q = self.critic_target(next_observations, next_parameters).amax(dim=2).amin(dim=0).unsqueeze(1)
+        next_q_all = self.critic_target(next_observations, next_parameters)
+        if next_action_masks is not None:
+            next_q_all = next_q_all.masked_fill(~next_action_masks.to(th.bool).unsqueeze(0), -th.inf)
+        next_q = next_q_all.amax(dim=2).amin(dim=0).unsqueeze(1)
         return rewards + (1 - dones) * discounts * next_q
 
-    def collect_rollouts(
-        self,
-        env: VecEnv,
-        callback: BaseCallback,
-        train_freq: TrainFreq,
-        replay_buffer: ReplayBuffer,
-        action_noise: ActionNoise | None = None,
-        learning_starts: int = 0,
-        log_interval: int | None = None,
-    ) -> RolloutReturn:
-        self._overlap_trained = False
-        if not self.overlap_env_steps:
-            return super().collect_rollouts(
-                env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
-            )
-        runner = self._overlap_runner
-        if runner is None or runner.env is not env:
-            if runner is not None:
-                runner.close()
-            runner = self._overlap_runner = EnvStepRunner(env)
-        rollout, self._overlap_trained = collect_rollouts_overlapped(
-            self, runner, env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
-        )
-        return rollout
-
-    def _close_overlap(self) -> None:
-        self._overlap_trained = False
-        runner, self._overlap_runner = getattr(self, "_overlap_runner", None), None
-        if runner is not None:
-            runner.close()
-
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
-        if self._overlap_trained:
-            # learn()'s call after an overlapped rollout, whose gradient steps ran during its last env step.
-            self._overlap_trained = False
-            return
+        if self._train_ran_in_rollout():
+            return  # learn()'s call after an overlapped rollout, whose gradient steps ran during its last env step
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.critic.optimizer])
         actor_learning_rate = self.actor_lr_schedule(self._current_progress_remaining)
@@ -529,12 +606,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         self.logger.record("train/actor_learning_rate", actor_learning_rate)
         target_noise = self.policy_noise if self.target_policy_noise is None else self.target_policy_noise
         assert self.replay_buffer is not None
-        q_target = self._q_target
-        if self.compile_updates:
-            if getattr(self, "_compiled_q_target", None) is None:
-                self.critic.qf.compile_passes()
-                self._compiled_q_target = th.compile(self._q_target)
-            q_target = self._compiled_q_target
+        q_target = self._q_target_function()
 
         # Made once, not per call: walking the modules for their parameters costs as much as a gradient step
         # (a network replaced by _create_aliases, or the critics frozen or unfrozen, makes them anew).
@@ -552,21 +624,32 @@ class TSMPDQN(OffPolicyAlgorithm):
             discrete, parameters = split_buffer_actions(replay_data.actions)
 
             if not self.critics_frozen:
-                target_q = q_target(
-                    replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
-                )
-                zero_grad(self.critic.optimizer)
+                next_masks = getattr(replay_data, "next_action_masks", None)
+                if next_masks is None:
+                    target_q = q_target(
+                        replay_data.rewards, replay_data.dones, replay_data.next_observations, discounts, target_noise
+                    )
+                else:
+                    target_q = q_target(
+                        replay_data.rewards,
+                        replay_data.dones,
+                        replay_data.next_observations,
+                        discounts,
+                        target_noise,
+                        next_masks,
+                    )
+                fastpath.zero_grad(self.critic.optimizer)
                 # The sum over networks of each network's MSE against the shared target, backpropagated.
                 critic_loss, mean_q = self.critic.regression_backward(replay_data.observations, parameters, discrete, target_q)
                 critic_losses.append(critic_loss)
                 mean_qs.append(mean_q)
                 self.critic.clip_grad_norm_(self.max_grad_norm)
-                step_optimizer(self.critic.optimizer)
+                fastpath.optimizer_step(self.critic.optimizer)
 
             if self._n_updates % self.policy_delay == 0:
                 actor_losses.append(self._actor_backward(replay_data.observations, actor_parameters))
                 clip_grad_norm_([p.grad for p in actor_parameters if p.grad is not None], self.max_grad_norm)
-                step_optimizer(self.actor.optimizer)
+                fastpath.optimizer_step(self.actor.optimizer)
                 self._update_targets(target_tensors)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -586,20 +669,16 @@ class TSMPDQN(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfTSMPDQN:
-        # Imported here: sb3_hybrid.transfer imports this module.
-        from sb3_hybrid.transfer import fine_tune, fine_tune_actor_steps, with_critics_unfreeze
-
         if self.fine_tune_actor_steps:
             # RL Zoo's route (``-i model.zip -params fine_tune_actor_steps:N``): the zoo only loads and calls learn.
-            actor_steps = fine_tune_actor_steps(self, total_timesteps)
-            # Consumed now, so that the saved model and any later learn() continue plainly.
-            self.fine_tune_actor_steps = 0
+            actor_steps = self._take_fine_tune_actor_steps(total_timesteps)
             assert self.env is not None, "learn() needs an environment"
-            return fine_tune(
-                self,
+            return self._fine_tune(
                 self.env,
                 actor_steps,
                 total_timesteps - actor_steps,
+                reset_actor=True,
+                keep_replay_buffer=False,
                 callback=callback,
                 log_interval=log_interval,
                 tb_log_name=tb_log_name,
@@ -611,7 +690,7 @@ class TSMPDQN(OffPolicyAlgorithm):
         try:
             return super().learn(
                 total_timesteps=total_timesteps,
-                callback=with_critics_unfreeze(self, callback, reset_num_timesteps),
+                callback=self._with_critics_unfreeze(callback, reset_num_timesteps),
                 log_interval=log_interval,
                 tb_log_name=tb_log_name or type(self).__name__,
                 reset_num_timesteps=reset_num_timesteps,
@@ -631,10 +710,7 @@ class TSMPDQN(OffPolicyAlgorithm):
             params: dict[str, Any] = dict(load_path_or_dict)
         else:
             params = load_from_zip_file(load_path_or_dict, device=device)[1] or {}
-        if "critic.optimizer" in params:
-            # Models of sb3-hybrid 0.1.0 kept one module per Q-network: restack their optimizer moments.
-            params["critic.optimizer"] = upgrade_critic_optimizer_state(params["critic.optimizer"], self.critic)
-        super().set_parameters(params, exact_match=exact_match, device=device)
+        super().set_parameters(upgrade_saved_parameters(params, self.policy), exact_match=exact_match, device=device)
 
     def _excluded_save_params(self) -> list[str]:
         return [
@@ -648,7 +724,10 @@ class TSMPDQN(OffPolicyAlgorithm):
             "_compiled_q_target",
             "_train_tensors",
             "_overlap_runner",
+            "_overlap_env",
             "_overlap_trained",
+            "_use_action_masks",
+            "_warned_timeout_mask",
             # Rebuilt by _setup_model from the saved policy_noise_* attributes.
             "policy_noise_schedule",
         ]
