@@ -11,6 +11,8 @@ trajectory such as PegRound-v0's turns that into a different exit a few primitiv
 fixture per kind of CPU the suite runs on. When a change of the envs' behaviour is intended, delete the old
 fixtures and record new ones; when the suite meets a new kind of CPU with unchanged envs (the replay test's
 message says so when no fixture matches), record one there from a commit whose replay matched on a known kind.
+A fixture recorded before an id was registered lacks it; recording on that fixture's kind of CPU replaces it
+with one that holds every id (the script removes an older fixture that the new recording reproduces exactly).
 
 Each id runs :data:`SEEDS` episodes of at most :data:`STEPS` steps of seeded random actions (the action space
 seeded with the episode's seed); an episode that ends earlier stops there. ``PegReal-v0`` runs on the in-process
@@ -97,9 +99,23 @@ def main() -> int:
         digest.update(np.ascontiguousarray(arrays[key]).tobytes())
     path = FIXTURE_DIR / f"peg_trajectories_{digest.hexdigest()[:12]}.npz"
     FIXTURE_DIR.mkdir(exist_ok=True)
+    superseded = [old for old in fixture_paths() if old != path and _reproduces(arrays, old)]
     np.savez_compressed(path, **arrays)
     print(f"wrote {path} ({path.stat().st_size} bytes)")
+    for old in superseded:
+        old.unlink()
+        print(f"removed {old}: this recording holds it bit for bit")
     return 0
+
+
+def _reproduces(arrays: dict[str, np.ndarray], path: Path) -> bool:
+    """Whether ``arrays`` holds every array of the fixture at ``path`` bit for bit (then it is of this kind of CPU,
+    recorded before some ids were registered, or an identical copy)."""
+    with np.load(path) as data:
+        return all(
+            key in arrays and arrays[key].dtype == data[key].dtype and np.array_equal(arrays[key], data[key])
+            for key in data.files
+        )
 
 
 if __name__ == "__main__":

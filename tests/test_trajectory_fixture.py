@@ -5,7 +5,8 @@ so in the commit. Bit equality is per kind of CPU (NumPy's and MuJoCo's vectoris
 between instruction sets, and contact turns that into different trajectories: measured on another kind of CPU against
 the first fixture, PegSquare-v0 floats differ by 1e-14 after one primitive and 1.6e-9 after 18, PegRound-v0's
 exits differ by a control period after 17), so ``tests/fixtures/`` holds one fixture per kind of CPU and a
-replay must equal one of them exactly.
+replay must equal one of them exactly. A fixture recorded before an id was registered lacks that id; every id is
+held by at least one fixture, and is compared with those that hold it.
 """
 
 import numpy as np
@@ -38,9 +39,13 @@ def test_fixtures_cover_every_registered_id(recorded):
 
     registered = {env_id for env_id in gym.registry if env_id.startswith("Peg")}
     assert registered == set(ENV_IDS)
+    held = set()
     for fixture in recorded:
-        assert {key.split("/")[0] for key in fixture} == set(ENV_IDS)
-        assert all(f"{env_id}/{seed}/obs" in fixture for env_id in ENV_IDS for seed in SEEDS)
+        ids = {key.split("/")[0] for key in fixture}
+        assert ids <= set(ENV_IDS), f"fixture of unregistered ids {sorted(ids - set(ENV_IDS))}"
+        assert all(f"{env_id}/{seed}/obs" in fixture for env_id in ids for seed in SEEDS)
+        held |= ids
+    assert held == set(ENV_IDS), f"no fixture holds {sorted(set(ENV_IDS) - held)}: record one"
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -49,10 +54,12 @@ def test_trajectories_match_a_fixture(env_id, recorded):
     mismatches = []
     for path, fixture in zip(fixture_paths(), recorded, strict=True):
         expected = {key: value for key, value in fixture.items() if key.startswith(f"{env_id}/")}
+        if not expected:
+            continue  # recorded before this id was registered
         mismatch = _mismatch(replayed, expected)
         if mismatch is None:
             return
         mismatches.append(f"{path.name}: first difference at {mismatch}")
-    pytest.fail(f"{env_id} matches none of the {len(recorded)} fixtures ({'; '.join(mismatches)}). Either the envs' "
-                "behaviour changed, or this is a new kind of CPU: if every other id matched a fixture on a known "
-                "kind at this commit, record one here with python tests/make_trajectory_fixture.py")
+    pytest.fail(f"{env_id} matches none of the {len(mismatches)} fixtures that hold it ({'; '.join(mismatches)}). "
+                "Either the envs' behaviour changed, or this is a new kind of CPU: if every other id matched a "
+                "fixture on a known kind at this commit, record one here with python tests/make_trajectory_fixture.py")
