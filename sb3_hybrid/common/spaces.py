@@ -354,6 +354,21 @@ def declared_parameter_sizes(env: Any) -> tuple[int, ...] | None:
     return None if value is None else tuple(int(s) for s in value)
 
 
+def resolve_parameter_sizes(env: Any, parameter_sizes: Sequence[int] | None) -> Sequence[int] | None:
+    """The layout an algorithm builds its action space with: the one passed to it, else the one the env declares.
+
+    :param env: the algorithm's env (``None`` when loading without one)
+    :param parameter_sizes: the layout passed to the algorithm, or ``None``
+    :raises HybridActionSpaceError: when both are given and disagree
+    """
+    declared = declared_parameter_sizes(env)
+    if parameter_sizes is not None and declared is not None and tuple(parameter_sizes) != declared:
+        raise HybridActionSpaceError(
+            f"`{LAYOUT_ATTRIBUTE}`={tuple(parameter_sizes)} was passed but the env declares {LAYOUT_ATTRIBUTE}={declared}"
+        )
+    return parameter_sizes if parameter_sizes is not None else declared
+
+
 def check_hybrid_action(action: Any, layout: HybridActionLayout) -> FlatHybridAction:
     """Validate one flat ``(k, x)`` action and return it as ``(int, float32 array)``.
 

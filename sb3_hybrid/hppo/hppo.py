@@ -25,20 +25,19 @@ from sb3_hybrid.common.buffers import (
     rollout_action_space,
 )
 from sb3_hybrid.common.masks import check_action_masks, get_action_masks, is_masking_supported
+from sb3_hybrid.common.prediction import HybridPredictMixin
 from sb3_hybrid.common.spaces import (
-    LAYOUT_ATTRIBUTE,
     HybridActionHeads,
-    HybridActionSpaceError,
-    declared_parameter_sizes,
     hybrid_action_heads,
     is_multi_discrete_hybrid,
+    resolve_parameter_sizes,
 )
 from sb3_hybrid.hppo.policies import HybridActorCriticPolicy, MlpPolicy, MultiInputPolicy
 
 SelfHPPO = TypeVar("SelfHPPO", bound="HPPO")
 
 
-class HPPO(OnPolicyAlgorithm):
+class HPPO(HybridPredictMixin, OnPolicyAlgorithm):
     """
     Hybrid Proximal Policy Optimization (H-PPO) for hybrid (parameterized) action spaces.
 
@@ -172,15 +171,11 @@ class HPPO(OnPolicyAlgorithm):
             self._setup_model()
 
     def _resolve_heads(self) -> HybridActionHeads:
-        declared = declared_parameter_sizes(self.env)
-        sizes = self.action_parameter_sizes
-        if sizes is not None and declared is not None and tuple(sizes) != declared:
-            raise HybridActionSpaceError(
-                f"`{LAYOUT_ATTRIBUTE}`={tuple(sizes)} was passed but the env declares {LAYOUT_ATTRIBUTE}={declared}"
-            )
-        if is_multi_discrete_hybrid(self.action_space):
-            return hybrid_action_heads(self.action_space, sizes)
-        return hybrid_action_heads(self.action_space, sizes if sizes is not None else declared)
+        sizes = resolve_parameter_sizes(self.env, self.action_parameter_sizes)
+        # A MultiDiscrete part has no layout: one the env declares is ignored, one passed here is refused by the heads.
+        return hybrid_action_heads(
+            self.action_space, self.action_parameter_sizes if is_multi_discrete_hybrid(self.action_space) else sizes
+        )
 
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
@@ -411,27 +406,10 @@ class HPPO(OnPolicyAlgorithm):
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
 
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
-        """Get one action for one observation, or a list of per-env actions for a batch, each in the env's form:
-        ``(k, x)`` (flat), ``(k, (x_0, ..., x_{K-1}))`` (nested), ``(k, x_0, ..., x_{m-1})`` (per-action Boxes), or
-        ``(choices, x)`` for ``Tuple((MultiDiscrete, Box))``.
-
-        :param observation: the input observation (one, or a batch as a VecEnv gives it)
-        :param state: unused (no recurrent policies)
-        :param episode_start: unused
-        :param deterministic: the most likely action (argmax over the valid choices, the Gaussian's mean)
-        :param action_masks: one mask or a batch of masks over the discrete choices, ``True`` where valid (the masks of
-            every head concatenated for a MultiDiscrete part), as sb3-contrib's MaskablePPO takes them
-        :return: the action(s) and the (unchanged) state
-        """
-        return self.policy.predict(observation, state, episode_start, deterministic, action_masks)
+    def _predict_env_actions(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray | None
+    ) -> tuple[list[Any], bool]:
+        return self.policy._predict_env_actions(observation, deterministic, action_masks)
 
     def learn(
         self: SelfHPPO,

@@ -1,8 +1,8 @@
 """The actor-critic policy of HPPO: categorical head(s) over k, a Gaussian head over the parameters, one value function.
 
 The parameters are handled in the scaled space ``[-1, 1]`` (the Gaussian's mean is unbounded, as SB3's PPO's is);
-:meth:`HybridActorCriticPolicy.predict` clips them to ``[-1, 1]``, unscales them to the env's ``[low, high]`` and writes
-each action in the env's own form (see :mod:`sb3_hybrid.common.spaces`).
+:meth:`HybridActorCriticPolicy.predict_heads` clips them to ``[-1, 1]`` and unscales them to the env's ``[low, high]``,
+and ``predict`` writes each action in the env's own form (see :mod:`sb3_hybrid.common.spaces`).
 """
 
 from __future__ import annotations
@@ -14,13 +14,12 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_hybrid.common.distributions import HybridDistribution
-from sb3_hybrid.common.masks import check_action_masks
+from sb3_hybrid.common.prediction import HybridBasePolicy
 from sb3_hybrid.common.spaces import HybridActionHeads, hybrid_action_heads
 
 
@@ -28,7 +27,7 @@ def _mlp(input_dim: int, net_arch: list[int], activation_fn: type[nn.Module]) ->
     return nn.Sequential(*create_mlp(input_dim, -1, net_arch, activation_fn)) if net_arch else nn.Sequential()
 
 
-class HybridActorCriticPolicy(BasePolicy):
+class HybridActorCriticPolicy(HybridBasePolicy):
     """Actor-critic policy for hybrid actions (H-PPO).
 
     Paper: Fan, Su, Zhang, Zhang and Zhou, "Hybrid Actor-Critic Reinforcement Learning in Parameterized Action Space"
@@ -152,20 +151,7 @@ class HybridActorCriticPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            activation_fn=self.activation_fn,
-            ortho_init=self.ortho_init,
-            log_std_init=self.log_std_init,
-            share_encoder=self.share_encoder,
-            lr_schedule=self._dummy_schedule,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-            features_extractor_class=self.features_extractor_class,
-            features_extractor_kwargs=self.features_extractor_kwargs,
-            share_features_extractor=self.share_features_extractor,
-            action_parameter_sizes=self.action_parameter_sizes,
-        )
+        data.update(ortho_init=self.ortho_init, log_std_init=self.log_std_init, share_encoder=self.share_encoder)
         return data
 
     def _distribution(self, obs: PyTorchObs, action_masks: th.Tensor | None) -> tuple[HybridDistribution, th.Tensor]:
@@ -246,44 +232,18 @@ class HybridActorCriticPolicy(BasePolicy):
         :param deterministic: take the most likely actions
         :param action_masks: one mask or a batch of masks (one per observation), or ``None``
         """
-        self.set_training_mode(False)
-        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
-            raise ValueError(
-                "predict() got a tuple (obs, info): pass the observation only; `obs, info = env.reset()` is the "
-                "Gymnasium API, `obs = vec_env.reset()` the VecEnv API"
-            )
-        obs_tensor, vectorized_env = self.obs_to_tensor(observation)
-        n = next(iter(obs_tensor.values())).shape[0] if isinstance(obs_tensor, dict) else obs_tensor.shape[0]
-        masks = None
-        if action_masks is not None:
-            masks = th.as_tensor(check_action_masks(action_masks, self.heads.discrete_sizes, n), device=self.device)
+        obs_tensor, vectorized_env, masks = self._predict_inputs(observation, action_masks, self.heads.discrete_sizes)
         with th.no_grad():
             discrete, parameters, *_ = self(obs_tensor, deterministic, masks)
         xs = self.heads.unscale(np.clip(parameters.cpu().numpy(), -1.0, 1.0))
         xs = np.clip(xs, self.heads.low, self.heads.high).astype(np.float32)
         return discrete.cpu().numpy(), xs, vectorized_env
 
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
-        """One action for one observation, or a list of per-env actions for a batch (what a VecEnv steps), each in
-        the env's form with the parameters in the env's units.
-
-        :param observation: the input observation (one, or a batch as a VecEnv gives it)
-        :param state: unused (no recurrent policies), returned unchanged
-        :param episode_start: unused
-        :param deterministic: take the most likely actions (argmax over the valid choices, the Gaussian's mean)
-        :param action_masks: one mask or a batch of masks over the discrete choices (``True``: valid), as MaskablePPO
-        :return: the action(s) and the (unchanged) state
-        """
+    def _predict_env_actions(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray | None
+    ) -> tuple[list[Any], bool]:
         discrete, xs, vectorized_env = self.predict_heads(observation, deterministic, action_masks)
-        actions = [self.heads.to_env(k, x) for k, x in zip(discrete, xs, strict=True)]
-        return (actions if vectorized_env else actions[0]), state
+        return [self.heads.to_env(k, x) for k, x in zip(discrete, xs, strict=True)], vectorized_env
 
 
 MlpPolicy = HybridActorCriticPolicy

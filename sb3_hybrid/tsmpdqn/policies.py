@@ -1,8 +1,8 @@
 """The networks and the policy of TS-MP-DQN (and of its MP-DQN and P-DQN configurations).
 
 All parameters are handled in the scaled space ``[-1, 1]`` inside the networks, as the flat vector of all K
-actions' parameters; :meth:`HybridPolicy.predict` unscales them to the env's ``[low, high]`` and writes the action
-in the env's own form (flat, nested or per-action Boxes, see :mod:`sb3_hybrid.common.spaces`).
+actions' parameters; :meth:`HybridPolicy.predict_flat` unscales them to the env's ``[low, high]``, and ``predict``
+writes the action in the env's own form (flat, nested or per-action Boxes, see :mod:`sb3_hybrid.common.spaces`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from torch import __version__ as torch_version
 from torch import nn
 
 from sb3_hybrid.common import fastpath
-from sb3_hybrid.common.masks import check_action_masks
+from sb3_hybrid.common.prediction import HybridBasePolicy
 from sb3_hybrid.common.spaces import (
     LAYOUT_ATTRIBUTE,
     FlatHybridAction,
@@ -379,7 +379,7 @@ class HybridCritic(BaseModel):
                 th.nn.utils.clip_grad_norm_(extractor, max_norm)
 
 
-class HybridPolicy(BasePolicy):
+class HybridPolicy(HybridBasePolicy):
     """Policy for hybrid actions: a parameter actor, Q-network(s), and target copies of both.
 
     Paper: Zhang, Jin, Wang, Zhu and Tomizuka, "Learning Insertion Primitives with Discrete-Continuous Hybrid
@@ -519,20 +519,7 @@ class HybridPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            activation_fn=self.activation_fn,
-            n_critics=self.n_critics,
-            lr_schedule=self._dummy_schedule,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-            features_extractor_class=self.features_extractor_class,
-            features_extractor_kwargs=self.features_extractor_kwargs,
-            share_features_extractor=self.share_features_extractor,
-            action_parameter_sizes=self.action_parameter_sizes,
-            multi_pass=self.multi_pass,
-            parameter_bounding=self.parameter_bounding,
-        )
+        data.update(n_critics=self.n_critics, multi_pass=self.multi_pass, parameter_bounding=self.parameter_bounding)
         return data
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> ParameterActor:
@@ -578,36 +565,12 @@ class HybridPolicy(BasePolicy):
         discrete, parameters = self(observation)
         return th.cat([discrete.unsqueeze(1).to(parameters.dtype), parameters], dim=1)
 
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
-        """Return one action for one observation, or a list of per-env actions for a batch (what a VecEnv steps).
-
-        Each action is in the env's form, with the parameters in the env's units ``[low, high]``: ``(k, x)`` with the
-        parameters of all discrete actions in ``x`` (flat form), ``(k, (x_0, ..., x_{K-1}))`` (nested) or
-        ``(k, x_0, ..., x_{m-1})`` (per-action Boxes).
-
-        The policy alone is greedy at the actor's parameters: the smoothing noise and epsilon are the algorithm's
-        (``model.predict``).
-
-        :param observation: the input observation (one, or a batch as a VecEnv gives it)
-        :param state: unused (no recurrent policies), returned unchanged
-        :param episode_start: unused
-        :param deterministic: unused (the policy alone adds no noise)
-        :param action_masks: one mask or a batch of masks over the K discrete actions (``True``: valid), as
-            sb3-contrib's MaskablePPO takes them; the greedy k is the best valid one
-        :return: the action(s) and the (unchanged) state
-        """
+    def _predict_env_actions(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray | None
+    ) -> tuple[list[Any], bool]:
+        # Greedy whatever ``deterministic`` says: the smoothing noise and epsilon are the algorithm's.
         actions, vectorized_env = self.predict_flat(observation, action_masks=action_masks)
-        env_actions = [self.action_form.to_env(k, x) for k, x in actions]
-        if not vectorized_env:
-            return env_actions[0], state
-        return env_actions, state
+        return [self.action_form.to_env(k, x) for k, x in actions], vectorized_env
 
     def predict_flat(
         self,
@@ -625,21 +588,9 @@ class HybridPolicy(BasePolicy):
         :param action_masks: one mask or a batch of masks (B, K), ``True`` where a discrete action is valid; ``None``
             takes the argmax over all K
         """
-        self.set_training_mode(False)
-        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
-            raise ValueError(
-                "predict() got a tuple (obs, info): pass the observation only; `obs, info = env.reset()` is the "
-                "Gymnasium API, `obs = vec_env.reset()` the VecEnv API"
-            )
-        obs_tensor, vectorized_env = self.obs_to_tensor(observation)
-        if action_masks is None:
-            with th.no_grad():
-                discrete, parameters = self(obs_tensor, noise_std, noise_clip)
-        else:
-            n = next(iter(obs_tensor.values())).shape[0] if isinstance(obs_tensor, dict) else obs_tensor.shape[0]
-            masks = th.as_tensor(check_action_masks(action_masks, (self.layout.n_discrete,), n), device=self.device)
-            with th.no_grad():
-                discrete, parameters = self(obs_tensor, noise_std, noise_clip, masks)
+        obs_tensor, vectorized_env, masks = self._predict_inputs(observation, action_masks, (self.layout.n_discrete,))
+        with th.no_grad():
+            discrete, parameters = self(obs_tensor, noise_std, noise_clip, masks)
         ks = discrete.cpu().numpy()
         xs = np.clip(self.layout.unscale(parameters.cpu().numpy()), self.layout.low, self.layout.high).astype(np.float32)
         return [(int(k), x) for k, x in zip(ks, xs, strict=True)], vectorized_env

@@ -28,14 +28,13 @@ from sb3_hybrid.common.buffers import (
 )
 from sb3_hybrid.common.masks import INFO_MASK_KEY, check_action_masks, get_action_masks, is_masking_supported
 from sb3_hybrid.common.overlap import OverlapMixin, check_overlap_settings
+from sb3_hybrid.common.prediction import HybridPredictMixin
 from sb3_hybrid.common.spaces import (
-    LAYOUT_ATTRIBUTE,
     FlatHybridAction,
     HybridActionForm,
     HybridActionLayout,
-    HybridActionSpaceError,
-    declared_parameter_sizes,
     hybrid_action_form,
+    resolve_parameter_sizes,
 )
 from sb3_hybrid.common.utils import EpisodeLinearSchedule, clip_grad_norm_, episode_step_limit, soft_update
 from sb3_hybrid.tsmpdqn.compiled import CompiledUpdatesMixin
@@ -52,7 +51,7 @@ HybridAction = FlatHybridAction
 _POLICY_ARGUMENTS = ("n_critics", "multi_pass", "parameter_bounding", "noise_clip", "action_parameter_sizes")
 
 
-class TSMPDQN(FineTuningMixin, OverlapMixin, CompiledUpdatesMixin, OffPolicyAlgorithm):
+class TSMPDQN(FineTuningMixin, OverlapMixin, CompiledUpdatesMixin, HybridPredictMixin, OffPolicyAlgorithm):
     """
     Twin-Smoothed Multi-Pass Deep Q-Network (TS-MP-DQN) for hybrid (parameterized) action spaces.
 
@@ -262,13 +261,7 @@ class TSMPDQN(FineTuningMixin, OverlapMixin, CompiledUpdatesMixin, OffPolicyAlgo
             self._setup_model()
 
     def _resolve_action_form(self) -> HybridActionForm:
-        declared = declared_parameter_sizes(self.env)
-        sizes = self.action_parameter_sizes
-        if sizes is not None and declared is not None and tuple(sizes) != declared:
-            raise HybridActionSpaceError(
-                f"`{LAYOUT_ATTRIBUTE}`={tuple(sizes)} was passed but the env declares {LAYOUT_ATTRIBUTE}={declared}"
-            )
-        return hybrid_action_form(self.action_space, sizes if sizes is not None else declared)
+        return hybrid_action_form(self.action_space, resolve_parameter_sizes(self.env, self.action_parameter_sizes))
 
     def _policy_construction_kwargs(self) -> dict[str, Any]:
         own = {name: getattr(self, name) for name in _POLICY_ARGUMENTS}
@@ -490,31 +483,11 @@ class TSMPDQN(FineTuningMixin, OverlapMixin, CompiledUpdatesMixin, OffPolicyAlgo
                 )
         return masks
 
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[Any, tuple[np.ndarray, ...] | None]:
-        """Get one action for one observation, or a list of per-env actions for a batch of observations, each in
-        the env's form: ``(k, x)`` for a flat action space, ``(k, (x_0, ..., x_{K-1}))`` for a nested one,
-        ``(k, x_0, ..., x_{m-1})`` for per-action Boxes.
-
-        Not deterministic: parameters smoothed with the current sigma, then epsilon-greedy over k per env.
-
-        :param observation: the input observation (one, or a batch as a VecEnv gives it)
-        :param state: unused (no recurrent policies)
-        :param episode_start: unused
-        :param deterministic: greedy k at the actor's parameters, without noise
-        :param action_masks: one mask or a batch of masks over the K discrete actions (``True``: valid), as
-            sb3-contrib's MaskablePPO takes them: the greedy and the epsilon-random k are valid ones
-        :return: the action(s) and the (unchanged) state
-        """
+    def _predict_env_actions(
+        self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool, action_masks: np.ndarray | None
+    ) -> tuple[list[Any], bool]:
         actions, vectorized_env = self._predict_flat(observation, deterministic, action_masks)
-        env_actions = [self.action_form.to_env(k, x) for k, x in actions]
-        return (env_actions if vectorized_env else env_actions[0]), state
+        return [self.action_form.to_env(k, x) for k, x in actions], vectorized_env
 
     def _sample_action(  # type: ignore[override]
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
