@@ -3,6 +3,7 @@ the target's max over k, and what the buffer stores as the next state's mask is 
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import gymnasium as gym
@@ -14,10 +15,11 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from stable_baselines3.her import HerReplayBuffer
 
 from sb3_hybrid import MPDQN, PDQN, TSMPDQN
 from sb3_hybrid.common.buffers import MaskedReplayBufferSamples
-from sb3_hybrid.common.envs import HybridBanditEnv, HybridMaskedBanditEnv, MaskedActionError
+from sb3_hybrid.common.envs import HybridBanditEnv, HybridGoalReachEnv, HybridMaskedBanditEnv, MaskedActionError
 from sb3_hybrid.common.masks import InvalidActionMaskError, get_action_masks, is_masking_supported
 
 th.set_num_threads(1)
@@ -150,6 +152,29 @@ def test_all_false_masks_are_an_error():
         model.learn(10)
     with pytest.raises(InvalidActionMaskError, match="all False"):
         model.predict(np.zeros(4, dtype=np.float32), action_masks=np.zeros(3, dtype=bool))
+
+
+class MaskedGoalReachEnv(HybridGoalReachEnv):
+    def action_masks(self) -> np.ndarray:
+        return np.ones(2, dtype=bool)
+
+
+@pytest.mark.parametrize(
+    ("env_fn", "kwargs", "unsupported"),
+    [
+        (MaskedGoalReachEnv, {"replay_buffer_class": HerReplayBuffer}, "HerReplayBuffer"),
+        (HybridMaskedBanditEnv, {"overlap_env_steps": True}, "overlap_env_steps=True"),
+        (HybridMaskedBanditEnv, {"optimize_memory_usage": True, "replay_buffer_kwargs": {"handle_timeout_termination": False}},
+         "optimize_memory_usage=True"),
+    ],
+)
+def test_masks_with_an_unsupported_feature_are_an_error_naming_it(env_fn, kwargs, unsupported):
+    """What the buffer could not store a mask for (a relabelled goal, a step taken while training runs, a next state
+    kept only as the following state) is refused when learning starts, not trained on with wrong masks."""
+    policy = "MultiInputPolicy" if env_fn is MaskedGoalReachEnv else "MlpPolicy"
+    model = TSMPDQN(policy, make_vec_env(env_fn, n_envs=1, seed=0), seed=0, **{**SMALL, **kwargs})
+    with pytest.raises(NotImplementedError, match=f"Action masks are not supported with {re.escape(unsupported)}"):
+        model.learn(10)
 
 
 def test_without_action_masks_the_buffer_samples_are_sb3s():
