@@ -21,6 +21,10 @@ _TASKS: dict[str, dict[str, Any]] = {
     # the paper's "tighter square" on which primitives for the tight round peg and connectors are learned
     "SquareTight": {"shape": "square", "clearance": 0.4e-3},
     "Round": {"shape": "round"},
+    # the paper's real-robot tasks (docs/envs/connectors.md)
+    "RoundTight": {"shape": "round_tight"},
+    "Waterproof": {"shape": "waterproof"},
+    "Ethernet": {"shape": "ethernet"},
 }
 for _name, _kwargs in _TASKS.items():
     register(id=f"Peg{_name}-v0", entry_point=_SIM, kwargs=_kwargs)

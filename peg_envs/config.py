@@ -231,14 +231,16 @@ def document(cls: type[T]) -> type[T]:
 class SceneConfig:
     """The simulated cell: the peg-hole pair and the robot that holds the peg."""
 
-    shape: str | PegShape = setting(
-        "square", doc='"square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`')
+    shape: str | PegShape | WaterproofConfig | EthernetConfig = setting(
+        "square", doc='"square", "triangle", "pentagon", "round", "round_tight", "waterproof", "ethernet", a '
+        ":class:`~peg_envs.geometry.PegShape` or a connector of :mod:`peg_envs.scenes.connector`")
     hole_size: float | None = setting(
         None, unit="m", check=number(0.0, low_open=True, optional=True),
         doc="edge length (polygon) or diameter (round) of the hole; ``None``: the paper's size")
     clearance: float | None = setting(
         None, unit="m", check=number(0.0, low_open=True, optional=True),
-        doc="hole size minus peg size; ``None``: the paper's (round: 0.1 mm, see the docs)")
+        doc="hole size minus peg size (a connector: its body's, see docs/envs/connectors.md); ``None``: the paper's "
+        "(round: 0.1 mm, see the docs)")
     hole_depth: float = setting(
         0.02, unit="m", check=number(0.0, low_open=True), doc="depth of the hole, also the task's goal depth")
     peg_length: float = setting(0.05, unit="m", check=number(0.0, low_open=True), doc="length of the peg")
@@ -449,6 +451,78 @@ class RealConfig:
     reset_hook: Callable[[Any, EpisodeStart], None] | None = setting(
         None, doc="``(env, EpisodeStart) -> None`` called in reset before the move to the start pose, with what the "
         "reset drew from its seed; :func:`~peg_envs.real.configure_twin` for a digital twin")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@document
+@dataclass(frozen=True)
+class WaterproofConfig:
+    """The waterproof circular connector (:class:`~peg_envs.scenes.connector.WaterproofShape`, ids
+    ``PegWaterproof*-v0``): a round plug with one key rib along its side, into a round socket with one slot.
+    Sources of the values: docs/envs/connectors.md."""
+
+    bore_diameter: float = setting(
+        16.0e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="diameter of the socket's bore")
+    clearance: float = setting(
+        0.2e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="bore diameter minus plug diameter (the ``clearance`` keyword replaces it)")
+    key_width: float = setting(
+        2.0e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="width of the plug's key rib")
+    key_height: float = setting(
+        1.0e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="how far the key rib stands out of the plug's surface")
+    key_clearance: float = setting(
+        0.3e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="slot width minus key width")
+    slot_depth: float = setting(
+        1.3e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="how far the socket's slot reaches beyond the bore, radially")
+    key_setback: float = setting(
+        2.0e-3, unit="m", check=number(0.0), keyword=None,
+        doc="distance of the key rib's front from the plug's tip: the body enters this far before the key must "
+        "meet the slot")
+    bore_sides: int = setting(
+        48, check=whole(8), keyword=None, doc="walls of the bore's polygon, whose inscribed circle is the bore (as "
+        "the round hole's)")
+    plug_sides: int = setting(
+        64, check=whole(8), keyword=None, doc="vertices of the plug's polygon, whose circumscribed circle is the plug "
+        "(as the round peg's)")
+    ring_thickness: float = setting(
+        8.0e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="radial thickness of the socket's wall ring, inside the square frame that carries the top surface")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@document
+@dataclass(frozen=True)
+class EthernetConfig:
+    """The RJ45 plug and jack (:class:`~peg_envs.scenes.connector.EthernetShape`, ids ``PegEthernet*-v0``): a
+    rectangular plug body with its latch tab on one side, into a rectangular opening with a slot for the latch.
+    Sources of the values: docs/envs/connectors.md."""
+
+    plug_width: float = setting(
+        11.68e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="width of the plug body (along x)")
+    plug_height: float = setting(
+        6.60e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="height of the plug body without the latch (along y)")
+    clearance: float = setting(
+        0.26e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="opening minus plug body, on its width and on its height alike (the ``clearance`` keyword replaces it)")
+    latch_width: float = setting(
+        3.2e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="width of the latch tab")
+    latch_height: float = setting(
+        1.6e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="how far the latch tab stands out of the plug body")
+    latch_clearance: float = setting(
+        0.6e-3, unit="m", check=number(0.0, low_open=True), keyword=None, doc="latch slot width minus latch width")
+    slot_depth: float = setting(
+        2.0e-3, unit="m", check=number(0.0, low_open=True), keyword=None,
+        doc="how far the latch slot reaches beyond the opening's side")
+    latch_setback: float = setting(
+        3.0e-3, unit="m", check=number(0.0), keyword=None, doc="distance of the latch tab's front from the plug's tip")
 
     def __post_init__(self) -> None:
         check_fields(self)

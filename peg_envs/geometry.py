@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from peg_envs.config import SceneConfig
+from peg_envs.config import EthernetConfig, SceneConfig, WaterproofConfig
 
 #: number of walls of a round hole and of vertices of a round peg's cross-section
 ROUND_HOLE_SIDES = 48
@@ -81,22 +82,36 @@ SHAPES: dict[str, PegShape] = {s.name: s for s in (SQUARE, TRIANGLE, PENTAGON)}
 ROUND_HOLE_SIZE = 25.36e-3
 #: clearance of the round peg (m): below this the contact compliance (about 0.1 mm) dominates, see docs/peg_envs.md
 ROUND_CLEARANCE = 0.1e-3
+#: clearance of the tight round peg (m), the paper's real-robot round peg: it simulates stably at the default 5 ms
+#: step (docs/envs/connectors.md has the measurement), though the contact's compliance is of the same size
+ROUND_TIGHT_CLEARANCE = 0.05e-3
+#: the shape names that :func:`resolve_shape` hands to :mod:`peg_envs.scenes.connector`
+CONNECTOR_NAMES = ("waterproof", "ethernet")
 #: default depth of the hole (m), also the task's goal depth
 HOLE_DEPTH = SceneConfig.hole_depth
 #: default length of the peg (m)
 PEG_LENGTH = SceneConfig.peg_length
 
 
-def resolve_shape(shape: str | PegShape, hole_size: float | None = None, clearance: float | None = None) -> PegShape:
-    """The :class:`PegShape` of a name ("square", "triangle", "pentagon", "round") or of a given shape, with
-    ``hole_size`` and ``clearance`` (m) replaced where given (``None``: the paper's)."""
+def resolve_shape(shape: Any, hole_size: float | None = None, clearance: float | None = None) -> Any:
+    """The shape of a name ("square", "triangle", "pentagon", "round", "round_tight", "waterproof", "ethernet") or
+    of a given shape, with ``hole_size`` and ``clearance`` (m) replaced where given (``None``: the paper's): a
+    :class:`PegShape`, or a connector of :mod:`peg_envs.scenes.connector` (whose ``clearance`` is its body's and
+    which takes no ``hole_size``)."""
+    if isinstance(shape, (WaterproofConfig, EthernetConfig)) or (isinstance(shape, str) and shape in CONNECTOR_NAMES):
+        from peg_envs.scenes.connector import resolve_connector
+
+        return resolve_connector(shape, hole_size, clearance)
     if isinstance(shape, PegShape):
         base = shape
     elif shape == "round":
         base = PegShape("round", 0, ROUND_HOLE_SIZE, ROUND_CLEARANCE)
-    elif shape in SHAPES:
+    elif shape == "round_tight":
+        base = PegShape("round_tight", 0, ROUND_HOLE_SIZE, ROUND_TIGHT_CLEARANCE)
+    elif isinstance(shape, str) and shape in SHAPES:
         base = SHAPES[shape]
     else:
-        raise ValueError(f"unknown shape {shape!r}; choose from {[*SHAPES, 'round']} or pass a PegShape")
+        raise ValueError(f"unknown shape {shape!r}; choose from {[*SHAPES, 'round', 'round_tight', *CONNECTOR_NAMES]} "
+                         "or pass a PegShape or a connector")
     return PegShape(base.name, base.sides, hole_size if hole_size is not None else base.hole_size,
                     clearance if clearance is not None else base.clearance)

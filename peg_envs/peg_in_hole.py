@@ -13,10 +13,12 @@ from peg_envs.actions import PrimitiveActions
 from peg_envs.config import (
     SIM_SETTINGS,
     EpisodeConfig,
+    EthernetConfig,
     PrimitiveConfig,
     RenderConfig,
     SceneConfig,
     TaskConfig,
+    WaterproofConfig,
     document_settings,
     fill_marker,
     read_settings,
@@ -54,7 +56,7 @@ class PegSimEnv(PegEnvBase):
     #: action interface)
     _frames_per_primitive: bool
 
-    def __init__(self, shape: str | PegShape = SceneConfig.shape, **settings: Any) -> None:
+    def __init__(self, shape: str | PegShape | WaterproofConfig | EthernetConfig = SceneConfig.shape, **settings: Any) -> None:
         given = read_settings(SIM_SETTINGS, {"shape": shape, **settings}, type(self).__name__)
         scene = SceneConfig(**given.get(SceneConfig, {}))
         render = RenderConfig(**given.get(RenderConfig, {}))

@@ -7,7 +7,16 @@ import math
 from typing import Any
 
 from peg_envs.actions import VelocityActions
-from peg_envs.config import VELOCITY_SETTINGS, SceneConfig, VelocityConfig, document_settings, read_settings, settings_of
+from peg_envs.config import (
+    VELOCITY_SETTINGS,
+    EthernetConfig,
+    SceneConfig,
+    VelocityConfig,
+    WaterproofConfig,
+    document_settings,
+    read_settings,
+    settings_of,
+)
 from peg_envs.geometry import PegShape
 from peg_envs.peg_in_hole import PegSimEnv
 
@@ -80,7 +89,7 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
       primitives; keyword ``rotation_axes``. The class is importable from :mod:`peg_envs.wrappers` too.
     """
 
-    def __init__(self, shape: str | PegShape = SceneConfig.shape, **settings: Any) -> None:
+    def __init__(self, shape: str | PegShape | WaterproofConfig | EthernetConfig = SceneConfig.shape, **settings: Any) -> None:
         given = read_settings(VELOCITY_SETTINGS, {"shape": shape, **settings}, type(self).__name__)
         velocity = VelocityConfig(**given.get(VelocityConfig, {}))
         self.control_periods = velocity.control_periods

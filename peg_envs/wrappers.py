@@ -52,7 +52,9 @@ from peg_envs.config import (
     DISCRETE_ENV_SETTINGS,
     DISCRETE_SETTINGS,
     DiscreteConfig,
+    EthernetConfig,
     SceneConfig,
+    WaterproofConfig,
     document_settings,
     read_settings,
     settings_of,
@@ -226,7 +228,8 @@ class DiscretePrimitives(gym.ActionWrapper):
         return self.primitives[int(action)]
 
 
-def make_discrete_env(shape: str | PegShape = SceneConfig.shape, **settings: Any) -> DiscretePrimitives:
+def make_discrete_env(shape: str | PegShape | WaterproofConfig | EthernetConfig = SceneConfig.shape,
+                      **settings: Any) -> DiscretePrimitives:
     """Entry point of the ``Peg<Shape>Discrete-v0`` ids: a :class:`PegInHoleEnv` (its keywords) wrapped in
     :class:`DiscretePrimitives` (the keywords of :data:`~peg_envs.config.DISCRETE_SETTINGS`), whose robot keeps the
     contact preload after a stop unless ``keep_preload=False`` (merged into ``robot_kwargs``)."""

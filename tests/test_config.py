@@ -211,4 +211,5 @@ def test_docstring_tables_are_generated_from_the_declarations(env, settings):
 
 
 def test_package_registers_the_same_ids():
-    assert peg_envs.SIM_ENV_IDS == ("PegSquare-v0", "PegTriangle-v0", "PegPentagon-v0", "PegSquareTight-v0", "PegRound-v0")
+    assert peg_envs.SIM_ENV_IDS == ("PegSquare-v0", "PegTriangle-v0", "PegPentagon-v0", "PegSquareTight-v0", "PegRound-v0",
+                                    "PegRoundTight-v0", "PegWaterproof-v0", "PegEthernet-v0")

@@ -27,6 +27,10 @@ SCENE_CASES: dict[str, tuple[str, dict[str, Any]]] = {
         "solimp": (0.9, 0.95, 0.002), "wall_thickness": 0.06,
     }),
     "round_custom": ("round", {"hole_size": 0.03, "clearance": 0.3e-3, "wall_thickness": 0.1, "friction": 0.2}),
+    # written by peg_envs.scenes.connector itself: they hold its scenes fixed from here on
+    "round_tight": ("round_tight", {}),
+    "waterproof": ("waterproof", {}),
+    "ethernet": ("ethernet", {}),
 }
 
 

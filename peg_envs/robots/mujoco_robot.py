@@ -24,7 +24,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, PegShape, resolve_shape
+from peg_envs.geometry import HOLE_DEPTH, PEG_LENGTH, resolve_shape
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 from peg_envs.rotations import quat_to_euler_zyx, yaw_quat
 from peg_envs.scenes import Contact, Driver, Scene, build_scene
@@ -41,7 +41,8 @@ CONTROL_PERIOD = 0.03
 class MujocoRobot(Robot):
     """A simulated peg-holding robot; see the module docstring for the model.
 
-    :param shape: the peg-hole pair
+    :param shape: the peg-hole pair: a :class:`~peg_envs.geometry.PegShape` or a connector of
+        :mod:`peg_envs.scenes.connector` (whatever :func:`~peg_envs.geometry.resolve_shape` gives)
     :param timestep: physics time step (s); contacts stay stable up to about half ``solref[0]``
     :param control_period: seconds one :meth:`command_twist` holds its twist, a multiple of ``timestep``; the
         controller tests its exits once per period, so at 0.5 cm/s and 2000 N/m a force limit is overshot by
@@ -74,7 +75,7 @@ class MujocoRobot(Robot):
 
     def __init__(
         self,
-        shape: PegShape,
+        shape: Any,
         *,
         timestep: float = 0.005,
         control_period: float = CONTROL_PERIOD,
@@ -289,13 +290,15 @@ class MujocoRobot(Robot):
             raise RobotFault(self.fault)
 
 
-def make_sim_robot(shape: str | PegShape = "square", *, hole_size: float | None = None, clearance: float | None = None,
+def make_sim_robot(shape: Any = "square", *, hole_size: float | None = None, clearance: float | None = None,
                    **robot_kwargs: Any) -> MujocoRobot:
     """The simulated robot of a peg task, the one way the sim envs and the digital twin build it.
 
-    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
-    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size
-    :param clearance: hole size minus peg size (m); ``None``: the paper's
+    :param shape: "square", "triangle", "pentagon", "round", "round_tight", "waterproof", "ethernet", a
+        :class:`~peg_envs.geometry.PegShape` or a connector of :mod:`peg_envs.scenes.connector`
+    :param hole_size: edge length (polygon) or diameter (round) of the hole (m); ``None``: the paper's size (a
+        connector takes none)
+    :param clearance: hole size minus peg size (m; a connector: its body's); ``None``: the paper's
     :param robot_kwargs: keywords of :class:`MujocoRobot` (``hole_depth``, ``peg_length``, ``control_period``, ...)
     """
     return MujocoRobot(resolve_shape(shape, hole_size, clearance), **robot_kwargs)

@@ -155,7 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="keyword argument for the robot factory, repeatable; VALUE is parsed as JSON when it can be "
-        "(e.g. --robot-arg shape=square --robot-arg seed=3 --robot-arg 'hole_position=[0,0,0]')",
+        "(e.g. --robot-arg shape=square --robot-arg seed=3 --robot-arg 'hole_position=[0,0,0]'); the twin's shapes: "
+        "square, triangle, pentagon, round, round_tight, waterproof, ethernet",
     )
     gap = parser.add_argument_group(
         "reality gap (--robot mujoco only)",

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from peg_envs.config import SceneConfig, read_settings, settings_of
+from peg_envs.config import EthernetConfig, SceneConfig, WaterproofConfig, read_settings, settings_of
 from peg_envs.geometry import PegShape, resolve_shape
 from peg_envs.robots.base import Robot, RobotFault, ToolState
 
@@ -152,7 +152,8 @@ class DigitalTwin(Robot):
         self.robot.close()
 
 
-def make_twin(shape: str | PegShape = SceneConfig.shape, hole_position: Sequence[float] | None = None,
+def make_twin(shape: str | PegShape | WaterproofConfig | EthernetConfig = SceneConfig.shape,
+              hole_position: Sequence[float] | None = None,
               hole_yaw: float = 0.0, reality_gap: Any = None, gap_severity: float = 1.0,
               gap_overrides: dict[str, Any] | None = None, **scene: Any) -> DigitalTwin:
     """The twin of ``PegInHoleEnv(shape, ...)``: the sim's robot from the same factory,
@@ -160,7 +161,9 @@ def make_twin(shape: str | PegShape = SceneConfig.shape, hole_position: Sequence
     (:class:`~peg_envs.config.SceneConfig`: ``hole_size``, ``clearance``, ``hole_depth``, ``peg_length``,
     ``robot_kwargs``).
 
-    :param shape: "square", "triangle", "pentagon", "round", or a :class:`~peg_envs.geometry.PegShape`
+    :param shape: "square", "triangle", "pentagon", "round", "round_tight", "waterproof", "ethernet" (the tasks of
+        ``Peg<Task>-v0``, docs/envs/connectors.md for the last three), a :class:`~peg_envs.geometry.PegShape` or a
+        connector of :mod:`peg_envs.scenes.connector`
     :param hole_position: initial true position of the hole's top-surface centre (m); ``None``: the origin, the
         sim env's default nominal hole
     :param hole_yaw: initial true yaw of the hole (rad)

@@ -87,7 +87,8 @@ def _actuators(driver: Driver) -> str:
     return "".join(actuators)
 
 
-def cell_xml(name: str, *, driver: Driver, contact: Contact, asset: str, hole_geoms: str, peg_geom: str) -> str:
+def cell_xml(name: str, *, driver: Driver, contact: Contact, asset: str, hole_geoms: str, peg_geom: str,
+             peg_extra: str = "") -> str:
     """The MJCF of the cell around a task's peg and hole.
 
     :param name: the model's name
@@ -97,6 +98,8 @@ def cell_xml(name: str, *, driver: Driver, contact: Contact, asset: str, hole_ge
     :param hole_geoms: the geoms of the hole, in a body whose origin is the hole centre on its top surface
     :param peg_geom: the attributes of the peg geom that give its shape (``type``, ``mesh``, ``size`` ...); its tip
         must lie at the body origin, its axis along z
+    :param peg_extra: further geoms of the peg body (a connector's key or latch), which move with it and are part
+        of what the F/T sensor weighs; they take no mass of their own
     """
     d, c = driver, contact
     return f"""
@@ -126,7 +129,7 @@ def cell_xml(name: str, *, driver: Driver, contact: Contact, asset: str, hole_ge
       <joint name="j4" type="hinge" axis="0 1 0"/>
       <joint name="j5" type="hinge" axis="1 0 0"/>
       <body name="peg" pos="0 0 0" gravcomp="1">
-        <geom name="peg" class="contact" {peg_geom} mass="{d.peg_mass}" rgba="0.85 0.55 0.2 1"/>
+        <geom name="peg" class="contact" {peg_geom} mass="{d.peg_mass}" rgba="0.85 0.55 0.2 1"/>{peg_extra}
         <site name="tip" pos="0 0 0" size="0.004"/>
       </body>
     </body>
