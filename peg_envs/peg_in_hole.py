@@ -222,7 +222,9 @@ class PegInHoleEnv(PrimitiveActions, PegSimEnv):
     Cartesian impedance and a wrist F/T sensor) in a scene of :mod:`peg_envs.scenes`. Each ``step`` runs one
     primitive to its exit through :class:`~peg_envs.controller.PrimitiveController`, the same code that drives a
     real robot (:class:`~peg_envs.real.PegRealEnv`). Tasks: ``PegSquare-v0``, ``PegTriangle-v0``,
-    ``PegPentagon-v0``, ``PegSquareTight-v0`` (0.4 mm clearance) and ``PegRound-v0``.
+    ``PegPentagon-v0``, ``PegSquareTight-v0`` (0.4 mm clearance) and ``PegRound-v0``, and the paper's real-robot
+    tasks ``PegRoundTight-v0`` (0.05 mm clearance), ``PegWaterproof-v0`` and ``PegEthernet-v0`` (keyed connectors,
+    :mod:`peg_envs.scenes.connector`).
 
     .. rubric:: Action Space
 
@@ -308,7 +310,8 @@ class PegInHoleEnv(PrimitiveActions, PegSimEnv):
     .. rubric:: Version History
 
     * v0: the paper's tasks (square, triangle, pentagon, tighter square, round), primitives and reward, with the
-      reward to go on success; ``render_every`` / ``frame_per_step`` frames during primitives.
+      reward to go on success; ``render_every`` / ``frame_per_step`` frames during primitives; the real-robot
+      tasks (tight round peg, waterproof connector, RJ45).
     """
 
 

@@ -31,6 +31,8 @@ def run_episode(env: gym.Env, policy, seed: int) -> bool:
             return bool(info["is_success"])
 
 
+# The hybrid ids are also in tests/test_peg_envs.py's scripted test (seeds 0-19, at least 19 successes); these six
+# seeds are the evidence for each interface side by side.
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("interface", ["", "Velocity"])
 def test_scripted_policy_solves_the_task(task, interface):
