@@ -47,3 +47,12 @@ PegSquareTightDiscrete-v0:
 
 PegRoundDiscrete-v0:
   <<: *peg-discrete
+
+PegRoundTightDiscrete-v0:
+  <<: *peg-discrete
+
+PegWaterproofDiscrete-v0:
+  <<: *peg-discrete
+
+PegEthernetDiscrete-v0:
+  <<: *peg-discrete

@@ -61,3 +61,12 @@ PegSquareTightVelocity-v0:
 
 PegRoundVelocity-v0:
   <<: *peg-velocity
+
+PegRoundTightVelocity-v0:
+  <<: *peg-velocity
+
+PegWaterproofVelocity-v0:
+  <<: *peg-velocity
+
+PegEthernetVelocity-v0:
+  <<: *peg-velocity

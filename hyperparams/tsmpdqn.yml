@@ -51,5 +51,14 @@ PegSquareTight-v0:
 PegRound-v0:
   <<: *peg
 
+PegRoundTight-v0:
+  <<: *peg
+
+PegWaterproof-v0:
+  <<: *peg
+
+PegEthernet-v0:
+  <<: *peg
+
 PegReal-v0:
   <<: *peg
