@@ -10,6 +10,7 @@ Each is mixed into an env of :mod:`peg_envs.env_base` and supplies its action sp
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,19 @@ class VelocityActions(PegEnvBase):
     control_periods: int
     #: the axes the action's angular velocity components turn about, in the order "xyz" (set by the env)
     rotation_axes: str = "xyz"
+    #: robot time one step holds its twist (s; set by :meth:`_set_step_limit`)
+    step_duration: float
+
+    def _set_step_limit(self, max_steps: int | None) -> None:
+        """Set :attr:`step_duration` and the truncation :attr:`max_steps`; ``None``: the robot time of ``max_primitives``
+        primitives that each run at full speed over their whole travel, so the velocity agent can move as far."""
+        self.step_duration = self.control_periods * self.robot.control_period
+        budget = self.max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max
+        # the small margin keeps a budget that is a whole number of steps from rounding up on float error
+        self.max_steps = max_steps if max_steps is not None else math.ceil(budget / self.step_duration - 1e-9)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
+
     def _make_action_space(self) -> spaces.Box:
         # the action's angular components' indices in (wx, wy, wz): derived here, once, not on every step
         self._rotation_index = ["xyz".index(axis) for axis in self.rotation_axes]

@@ -14,8 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from peg_envs.actions import PrimitiveActions
-from peg_envs.config import REAL_SETTINGS, EpisodeConfig, PrimitiveConfig, RealConfig, document_settings, read_settings
+from peg_envs.actions import PrimitiveActions, VelocityActions
+from peg_envs.config import (
+    REAL_SETTINGS,
+    EpisodeConfig,
+    PrimitiveConfig,
+    RealConfig,
+    VelocityConfig,
+    document_settings,
+    read_settings,
+    settings_of,
+)
 from peg_envs.controller import PrimitiveResult
 from peg_envs.env_base import PegEnvBase
 from peg_envs.robots.base import Robot, RobotFault, ToolState
@@ -162,6 +171,34 @@ class PegRealEnv(PrimitiveActions, PegEnvBase):
 
 
 PegRealEnv.__doc__ = document_settings(PegRealEnv.__doc__, REAL_SETTINGS)
+
+
+# VelocityActions comes first in the MRO, so its action interface replaces the PrimitiveActions of PegRealEnv
+class PegRealVelocityEnv(VelocityActions, PegRealEnv):  # type: ignore[misc]
+    """The continuous velocity-control baseline on a real robot or its twin: :class:`PegRealEnv` under the velocity
+    action interface of :class:`~peg_envs.velocity.PegVelocityEnv`, so a policy trained on ``Peg<Task>Velocity-v0``
+    runs here unchanged (not a registered id: construct it directly).
+
+    Spaces, reward, reset, success and ``info`` are :class:`PegRealEnv`'s, the action and the truncation
+    :class:`~peg_envs.velocity.PegVelocityEnv`'s: a twist ``Box(3 + len(rotation_axes))`` held for
+    ``control_periods`` control periods with the controller's safety checks after every period, truncated after
+    ``max_steps`` steps (default: the robot time of ``max_primitives`` full-speed primitives). Behind
+    ``peg-robot-server`` every period is one round trip; the server's watchdog stops an arm whose client stalls.
+
+    :param robot: as :class:`PegRealEnv`
+    :param settings: the keywords of :class:`PegRealEnv` and ``control_periods``, ``rotation_axes``, ``max_steps``
+        (:class:`~peg_envs.config.VelocityConfig`)
+    """
+
+    def __init__(self, robot: Robot | str | tuple[str, int], **settings: Any) -> None:
+        own = {s.keyword for s in settings_of(VelocityConfig)}
+        given = read_settings(settings_of(VelocityConfig), {k: v for k, v in settings.items() if k in own},
+                              type(self).__name__)
+        velocity = VelocityConfig(**given.get(VelocityConfig, {}))
+        self.control_periods = velocity.control_periods
+        self.rotation_axes = velocity.rotation_axes
+        super().__init__(robot, **{k: v for k, v in settings.items() if k not in own})
+        self._set_step_limit(velocity.max_steps)
 
 
 def _connect(robot: Robot | str | tuple[str, int], token: str | None, timeout: float,

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from peg_envs.actions import VelocityActions
@@ -87,13 +86,7 @@ class PegVelocityEnv(VelocityActions, PegSimEnv):
         self.rotation_axes = velocity.rotation_axes
         own = {s.keyword for s in settings_of(VelocityConfig)}
         super().__init__(shape, **{name: value for name, value in settings.items() if name not in own})
-        self.step_duration = self.control_periods * self.robot.control_period
-        budget = self.max_primitives * self.primitive_config.translation_limit / self.primitive_config.v_max
-        # the small margin keeps a budget that is a whole number of steps from rounding up on float error
-        max_steps = velocity.max_steps
-        self.max_steps = max_steps if max_steps is not None else math.ceil(budget / self.step_duration - 1e-9)
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
+        self._set_step_limit(velocity.max_steps)
 
 
 PegVelocityEnv.__doc__ = document_settings(PegVelocityEnv.__doc__, settings_of(VelocityConfig))
