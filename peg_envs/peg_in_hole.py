@@ -69,9 +69,10 @@ class PegSimEnv(PegEnvBase):
         task = PegTask(goal_depth=scene.hole_depth, **task_settings)
         primitive_config = PrimitiveConfig(**given.get(PrimitiveConfig, {}))
         self.peg_shape = resolve_shape(scene.shape, scene.hole_size, scene.clearance)
+        #: the keywords the robot was built with besides the shape (a domain randomisation rebuilds it from them)
+        self.robot_kwargs = {"hole_depth": scene.hole_depth, "peg_length": scene.peg_length, **(scene.robot_kwargs or {})}
         super().__init__(
-            lambda: make_sim_robot(self.peg_shape, hole_depth=scene.hole_depth, peg_length=scene.peg_length,
-                                   **(scene.robot_kwargs or {})),
+            lambda: make_sim_robot(self.peg_shape, **self.robot_kwargs),
             task=task, primitive_config=primitive_config, episode=EpisodeConfig(**given.get(EpisodeConfig, {})),
         )
         self.render_mode = render.render_mode
@@ -142,6 +143,17 @@ class PegSimEnv(PegEnvBase):
             self._viewer.close()
             self._viewer = None
         self.robot.close()
+
+    def replace_robot(self, robot: MujocoRobot) -> None:
+        """Drive ``robot`` from the next reset on (a robot of the same scene: :class:`~peg_envs.wrappers.DomainRandomization`
+        builds one per episode); the old one is closed."""
+        old, self.robot = self.robot, robot
+        self.controller.robot = _FrameTap(robot, self._take_due_frames) if self._tapped else robot
+        for name in ("_renderer", "_viewer"):  # they hold the old model
+            if getattr(self, name) is not None:
+                getattr(self, name).close()
+                setattr(self, name, None)
+        old.close()
 
     # --- the robot side of the base ----------------------------------------------------------------------------
     def _begin_episode(self, start: EpisodeStart) -> ToolState:

@@ -8,7 +8,8 @@
   and is re-exported here.
 
 Both share :class:`~peg_envs.peg_in_hole.PegInHoleEnv`'s robot, task, reset, observation, reward, success,
-safety checks and termination; only the action interface differs. This module also holds :class:`ScaleReward`.
+safety checks and termination; only the action interface differs. This module also holds :class:`ScaleReward`,
+:class:`PotentialShaping` and (from :mod:`peg_envs.domain_randomization`) :class:`DomainRandomization`.
 
 **The 52 discrete primitives.** The paper: "six translation or rotation directions (±X, ±Y, ±Z), two
 velocity choices (v = 0.2 or 0.5), and four force thresholds (f_lim = 1, 2, 3, +inf). Thus the total
@@ -57,6 +58,7 @@ from peg_envs.config import (
     read_settings,
     settings_of,
 )
+from peg_envs.domain_randomization import DomainRandomization
 from peg_envs.geometry import PegShape
 from peg_envs.peg_in_hole import PegInHoleEnv
 from peg_envs.primitives import (
@@ -69,8 +71,8 @@ from peg_envs.primitives import (
 )
 from peg_envs.velocity import PegVelocityEnv
 
-__all__ = ["DiscretePrimitiveSpec", "DiscretePrimitives", "PegVelocityEnv", "PotentialShaping", "ScaleReward",
-           "make_discrete_env"]
+__all__ = ["DiscretePrimitiveSpec", "DiscretePrimitives", "DomainRandomization", "PegVelocityEnv", "PotentialShaping",
+           "ScaleReward", "make_discrete_env"]
 
 _AXES = "xyz"
 

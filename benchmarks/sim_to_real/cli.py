@@ -83,6 +83,21 @@ def estimate(cells: Sequence[Cell], rows: Sequence[dict[str, str]], trials: int)
     return total
 
 
+def _outcomes(todo: Sequence[Cell], results: Path, args: argparse.Namespace) -> Iterator[tuple[Cell, dict | None, str]]:
+    """Each cell's (cell, row or None, error) as it finishes: in this process for one job, else in ``--jobs`` fresh
+    interpreters (spawned: no torch or socket state shared)."""
+    from .run import worker
+
+    jobs = (str(results / "models"), args.trials, args.force_limit)
+    if args.jobs == 1:
+        for cell in todo:
+            yield worker(cell, *jobs)
+        return
+    with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for future in concurrent.futures.as_completed([pool.submit(worker, cell, *jobs) for cell in todo]):
+            yield future.result()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -112,21 +127,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {cell.name}  (model {cell.model_name})")
         return 0
     errors: list[str] = []
-    context = multiprocessing.get_context("spawn")  # a fresh interpreter per job: no torch or socket state shared
-    from .run import worker
-
-    with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
-        futures = [pool.submit(worker, cell, str(results / "models"), args.trials, args.force_limit) for cell in todo]
-        for future in concurrent.futures.as_completed(futures):
-            cell, row, reason = future.result()
-            if row is None:
-                errors.append(reason)
-                print(f"FAILED {reason}", file=sys.stderr, flush=True)
-                continue
-            with csv_lock(results):
-                store.replace_rows(csv_path, CSV_COLUMNS, [row], row_key)
-            print(f"{cell.name}: success {float(row['success_rate']):.3f}, peak force {row['max_force_n']} N, "
-                  f"{row['wall_s']} s", flush=True)
+    for cell, row, reason in _outcomes(todo, results, args):
+        if row is None:
+            errors.append(reason)
+            print(f"FAILED {reason}", file=sys.stderr, flush=True)
+            continue
+        with csv_lock(results):
+            store.replace_rows(csv_path, CSV_COLUMNS, [row], row_key)
+        print(f"{cell.name}: success {float(row['success_rate']):.3f}, peak force {row['max_force_n']} N, "
+              f"{row['wall_s']} s", flush=True)
     report.write_report(csv_path, md_path, png_path)
     if errors:
         print(f"{len(errors)} cell(s) failed:\n  " + "\n  ".join(errors), file=sys.stderr)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import io
 import json
 import os
@@ -22,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from benchmarks.experiments import evaluate, zoo
-from benchmarks.experiments.cells import TRANSFER_HORIZON, Settings
+from benchmarks.experiments.cells import METHODS, TRANSFER_HORIZON, Settings
 
 from .plan import EVAL_SEED_BASE, FORCE_LIMIT_N, SERVER_START_TIMEOUT_S, TASKS, WATCHDOG_S, Cell, parse_gap
 
@@ -205,6 +206,15 @@ def make_real_env(cell: Cell, address: str, real_kwargs: dict[str, Any]) -> gym.
     return env
 
 
+@functools.cache
+def _zoo_setup(method: str, results_dir: str) -> zoo.ZooSetup:
+    """The method's RL Zoo reading of its square entry, once per process (the budget is irrelevant to evaluation)."""
+    settings = Settings(Path(results_dir), budget=1, trials=1, curve_interval=1, curve_episodes=1, ft_actor_steps=0,
+                        ft_critic_steps=0)
+    with contextlib.redirect_stdout(io.StringIO()):  # RL Zoo prints the file's entry; the row says what ran
+        return zoo.zoo_setup(METHODS[method], TRANSFER_HORIZON, settings)
+
+
 def run_cell(cell: Cell, models_dir: Path, trials: int, force_limit: float = FORCE_LIMIT_N) -> dict[str, Any]:
     """Run one cell; its CSV row. Raises CellError when it cannot run."""
     started = time.monotonic()
@@ -213,10 +223,7 @@ def run_cell(cell: Cell, models_dir: Path, trials: int, force_limit: float = FOR
         raise CellError(f"{cell.name}: no model {model_path} (the paper table's cell {cell.model_name}: train it with "
                         f"python benchmarks/paper_table.py --only {cell.model_name})")
     zoo.set_one_thread()
-    settings = Settings(models_dir.parent, budget=1, trials=trials, curve_interval=1, curve_episodes=1, ft_actor_steps=0,
-                        ft_critic_steps=0)
-    with contextlib.redirect_stdout(io.StringIO()):  # RL Zoo prints the file's entry; the row says what ran
-        setup = zoo.zoo_setup(cell.spec, TRANSFER_HORIZON, settings)
+    setup = _zoo_setup(cell.method, str(models_dir.parent))
     real_kwargs, twin_kwargs = split_env_kwargs(cell, setup.env_kwargs)
     check_twin(cell, twin_kwargs)
     model = setup.algo_class.load(model_path, device="cpu")

@@ -295,3 +295,54 @@ def make_gap_robot(shape: Any, gap: RealityGapConfig, **robot_kwargs: Any) -> An
             return (*floats[:13], *wrench.tolist(), floats[19])
 
     return GapRobot()
+
+
+#: the settings domain randomisation draws: every scalar perturbation. ``hole_bias`` is left out (per episode the
+#: task's ``hole_noise_std`` already draws the hole's offset), ``seed`` is no perturbation
+RANDOMIZABLE = tuple(s.field for s in _GAP_SETTINGS if s.field not in ("hole_bias", "seed"))
+
+
+def check_gap_ranges(ranges: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, float]]:
+    """``ranges`` as ``{field: (low, high)}``, each bound a valid value of its :class:`RealityGapConfig` field (units
+    as there) and ``low <= high``; ``None`` or ``{}``: nothing is drawn.
+
+    :raises ValueError: naming every unknown key, or the key whose range is malformed or out of bounds
+    """
+    if ranges is None:
+        return {}
+    if not isinstance(ranges, Mapping):
+        raise ValueError(f"gap_ranges is a mapping of {{key: (low, high)}}, got {type(ranges).__name__}")
+    unknown = sorted(str(k) for k in ranges if k not in RANDOMIZABLE)
+    if unknown:
+        raise ValueError(f"gap_ranges: unknown key(s) {', '.join(unknown)}; the keys are {', '.join(RANDOMIZABLE)}")
+    checked = {}
+    for key, bounds in ranges.items():
+        try:
+            low, high = (float(v) for v in bounds)
+        except (TypeError, ValueError):
+            raise ValueError(f"gap_ranges[{key!r}] is two numbers (low, high), got {bounds!r}") from None
+        if not (math.isfinite(low) and math.isfinite(high)) or low > high:
+            raise ValueError(f"gap_ranges[{key!r}]: low <= high, both finite, got ({low!r}, {high!r})")
+        for value in (low, high):
+            try:
+                trial: dict[str, Any] = {key: round(value) if key == "latency" else value}
+                RealityGapConfig(**trial)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"gap_ranges[{key!r}]: {error}") from None
+        if key == "latency" and math.ceil(low) > math.floor(high):
+            raise ValueError(f"gap_ranges['latency']: ({low:g}, {high:g}) holds no whole number of periods")
+        checked[key] = (low, high)
+    return checked
+
+
+def draw_gap(ranges: Mapping[str, tuple[float, float]], rng: np.random.Generator, base: RealityGapConfig | None = None,
+             ) -> RealityGapConfig:
+    """``base`` (default: no gap) with every key of ``ranges`` (checked by :func:`check_gap_ranges`) drawn uniformly
+    from its range, in the order of :data:`RANDOMIZABLE`; ``latency`` uniformly among the whole numbers in it."""
+    values: dict[str, Any] = {}
+    for key in RANDOMIZABLE:
+        if key in ranges:
+            low, high = ranges[key]
+            values[key] = (int(rng.integers(math.ceil(low), math.floor(high) + 1)) if key == "latency"
+                           else float(rng.uniform(low, high)))
+    return dataclasses.replace(base or RealityGapConfig(), **values)

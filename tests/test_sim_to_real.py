@@ -1,0 +1,76 @@
+"""The sim-to-real runner (benchmarks/sim_to_real): a tiny run through the real server path, resume, --report, the
+force rule and the task table's errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from benchmarks.experiments import store
+from benchmarks.sim_to_real import cli, plan, run
+from benchmarks.sim_to_real.plan import Cell
+
+ROOT = Path(__file__).resolve().parent.parent
+MODEL = ROOT / "results" / "models" / "tsmpdqn_H20_seed0.zip"
+
+
+@pytest.fixture
+def results(tmp_path: Path) -> Path:
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / MODEL.name).symlink_to(MODEL)
+    return tmp_path
+
+
+def test_tiny_run_resumes_and_reports(results: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--results", str(results), "--methods", "tsmpdqn", "--seeds", "0", "--tasks", "square", "--trials", "1",
+            "--gaps", "none,default", "--no-curve"]
+    assert cli.main(args) == 0
+    csv = results / "sim_to_real.csv"
+    rows = store.read_csv(csv)
+    assert [(r["method"], r["seed"], r["task"], r["gap"], r["trials"]) for r in rows] == [
+        ("tsmpdqn", "0", "square", "none", "1"), ("tsmpdqn", "0", "square", "default", "1")]
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 and float(r["max_force_n"]) >= 0.0 for r in rows)
+    before = csv.read_bytes()
+    capsys.readouterr()
+    assert cli.main(args) == 0  # every cell is in the CSV: nothing runs
+    assert "0 to run" in capsys.readouterr().out
+    assert csv.read_bytes() == before
+    (results / "sim_to_real.md").unlink()
+    assert cli.main(["--results", str(results), "--report"]) == 0
+    page = (results / "sim_to_real.md").read_text()
+    assert "96.7" in page and "python -m benchmarks.sim_to_real --report" in page
+    assert (results / "sim_to_real.png").stat().st_size > 0
+
+
+def test_a_rammed_insertion_is_a_failure() -> None:
+    limit = plan.FORCE_LIMIT_N
+    assert run.trial_success(True, limit) and not run.trial_success(True, limit + 0.1)
+    assert not run.trial_success(False, 1.0)
+    trials = [run.Trial(True, limit + 5.0, 6, False), run.Trial(True, 3.0, 8, False), run.Trial(False, 40.0, 20, True)]
+    row = run.row(Cell("tsmpdqn", 0, "square", "default"), trials, limit, 1.0)
+    assert row["success_rate"] == f"{1 / 3:.4f}" and row["inserted_rate"] == f"{2 / 3:.4f}"
+    assert (row["force_failures"], row["faults"], row["mean_primitives"]) == (1, 1, "8.00")
+
+
+def test_a_shape_the_twin_does_not_know_fails_its_task_clearly() -> None:
+    with pytest.raises(run.CellError, match=r"waterproof.*--tasks"):
+        run.check_twin(Cell("tsmpdqn", 0, "waterproof", "default"), {})
+
+
+def test_a_missing_model_fails_its_cell_clearly(results: Path) -> None:
+    _, row, error = run.worker(Cell("tsmpdqn", 0, "triangle_ft", "default"), str(results / "models"), 1, 20.0)
+    assert row is None and "tsmpdqn_H20_seed0_ft_triangle" in error
+
+
+def test_plan_and_selection() -> None:
+    cells = plan.all_cells(ROOT / "results" / "models")
+    curve = {c.gap for c in cells if c.task == plan.CURVE_TASK}
+    assert curve == {"none", "default@0.5", "default", "default@1.5", "default@2"}
+    assert {c.task for c in cells} == set(plan.TASKS)
+    assert not [c for c in cells if c.task.endswith("_ft") and not c.spec.fine_tune]
+    assert plan.parse_gap("hard@0.5") == ("hard", 0.5) and plan.gap_label("default", 0.0) == "none"
+    with pytest.raises(ValueError, match="--tasks squares"):
+        plan.select(cells, tasks=["squares"])
+    with pytest.raises(ValueError, match="preset"):
+        plan.parse_gap("medium")
