@@ -60,3 +60,20 @@ def test_velocity_and_discrete_envs_take_it() -> None:
         env.reset(seed=0)
         env.step(env.action_space.sample())
         env.close()
+
+
+def test_the_dr_hyperparams_file_is_tsmpdqn_yml_plus_the_wrapper() -> None:
+    from pathlib import Path
+
+    import yaml
+    from rl_zoo3.utils import get_wrapper_class
+
+    root = Path(__file__).resolve().parent.parent / "hyperparams"
+    plain = yaml.safe_load((root / "tsmpdqn.yml").read_text())["PegSquare-v0"]
+    dr = yaml.safe_load((root / "tsmpdqn_dr.yml").read_text())["PegSquare-v0"]
+    wrapper = dr.pop("env_wrapper")
+    assert dr == plain
+    env = get_wrapper_class({"env_wrapper": wrapper})(gym.make("PegSquare-v0"))
+    assert isinstance(env, DomainRandomization) and env.gap_ranges["latency"] == (0.0, 2.0)
+    env.reset(seed=0)
+    env.close()

@@ -134,6 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         with csv_lock(results):
             store.replace_rows(csv_path, CSV_COLUMNS, [row], row_key)
+            report.write_report(csv_path, md_path, png_path)  # the page follows the CSV, cell by cell
         print(f"{cell.name}: success {float(row['success_rate']):.3f}, peak force {row['max_force_n']} N, "
               f"{row['wall_s']} s", flush=True)
     report.write_report(csv_path, md_path, png_path)

@@ -56,7 +56,8 @@ def table_markdown(rows: Sequence[dict[str, str]]) -> str:
     for task in TASKS.values():
         cells = []
         for m in methods:
-            cells.append(_cell_text(_rates(rows, m, task.name, TABLE_GAP)))
+            planned = task.model == "square" or METHODS[m].fine_tune  # plan.all_cells: fine-tuned models of those only
+            cells.append(_cell_text(_rates(rows, m, task.name, TABLE_GAP)) if planned else "-")
             if m in PAPER_METHODS:
                 value = task.paper[PAPER_METHODS.index(m)]
                 cells.append("-" if value is None else f"{value:g}")
