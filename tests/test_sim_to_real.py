@@ -3,6 +3,7 @@ force rule and the task table's errors."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -53,9 +54,13 @@ def test_a_rammed_insertion_is_a_failure() -> None:
     assert (row["force_failures"], row["faults"], row["mean_primitives"]) == (1, 1, "8.00")
 
 
-def test_a_shape_the_twin_does_not_know_fails_its_task_clearly() -> None:
-    with pytest.raises(run.CellError, match=r"waterproof.*--tasks"):
-        run.check_twin(Cell("tsmpdqn", 0, "waterproof", "default"), {})
+def test_every_task_has_a_twin_and_an_unknown_shape_fails_its_task_clearly(monkeypatch) -> None:
+    for task in plan.TASKS:
+        run.check_twin(Cell("tsmpdqn", 0, task, "default"), {})
+    unknown = dataclasses.replace(plan.TASKS["square"], name="hexagon", twin_shape="hexagon")
+    monkeypatch.setitem(run.TASKS, "hexagon", unknown)
+    with pytest.raises(run.CellError, match=r"task hexagon: .*'hexagon'.*--tasks"):
+        run.check_twin(Cell("tsmpdqn", 0, "hexagon", "default"), {})
 
 
 def test_a_missing_model_fails_its_cell_clearly(results: Path) -> None:
