@@ -12,7 +12,8 @@ Three parts, each writing CSV files under ``--out`` (default ``results/hppo_benc
     HPPO against TS-MP-DQN on PegSquare-v0 (20 primitives per episode), at equal env steps (each trained for
     ``--peg-steps`` primitives) and at equal wall time (each trained for ``--peg-seconds``; HPPO with ``--n-envs``
     envs in a SubprocVecEnv, TS-MP-DQN with one, as in the paper). Success rate and mean return of deterministic
-    evaluations along the way.
+    evaluations along the way, on the env's own reward. HPPO takes the ``PegSquare-v0`` entry of
+    ``hyperparams/hppo.yml`` (its ``env_wrapper`` on the training envs only), TS-MP-DQN ``tsmpdqn.yml``'s values.
 ``speed``
     Env steps per second while collecting and gradient steps per second in ``train()`` of HPPO and of SB3's PPO with
     the same networks (2 x 64 Tanh actor and critic, a Box action of the same width) on a cheap random env with the
@@ -34,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib
 import statistics
 import time
 from collections.abc import Callable
@@ -43,6 +45,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+import yaml
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -52,6 +55,9 @@ from stable_baselines3.common.vec_env import SubprocVecEnv
 from sb3_hybrid import HPPO, TSMPDQN
 
 PEG_ENV_ID = "PegSquare-v0"
+HPPO_YML = Path(__file__).resolve().parents[1] / "hyperparams" / "hppo.yml"
+#: entries of an RL Zoo file that are not constructor arguments
+ZOO_ONLY_KEYS = ("n_timesteps", "policy", "n_envs", "env_kwargs", "monitor_kwargs", "env_wrapper", "normalize")
 PLATFORM_ENV_ID = "Platform-v0"
 EVAL_SEED = 10_000
 MP_DQN_PLATFORM_RETURN = 0.987  # Bester et al. (2019), mean of the published runs
@@ -229,15 +235,43 @@ def make_peg() -> gym.Env:
     return gym.make(PEG_ENV_ID, max_primitives=20)
 
 
+def hppo_peg_settings() -> tuple[dict[str, Any], list[tuple[str, dict[str, Any]]]]:
+    """HPPO's constructor arguments and the training env's wrappers (``env_wrapper``: class path, keywords) from the
+    ``PegSquare-v0`` entry of ``hyperparams/hppo.yml``, read as RL Zoo reads them (``policy_kwargs`` a string)."""
+    entry = yaml.safe_load(HPPO_YML.read_text())[PEG_ENV_ID]
+    kwargs = {key: value for key, value in entry.items() if key not in ZOO_ONLY_KEYS}
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = eval(kwargs["policy_kwargs"], {"nn": th.nn, "dict": dict})  # as RL Zoo does
+    specs = entry.get("env_wrapper", [])
+    wrappers: list[tuple[str, dict[str, Any]]] = [next(iter(w.items())) if isinstance(w, dict) else (w, {}) for w in specs]
+    return kwargs, wrappers
+
+
+def make_wrapped(make_env: Callable[[], gym.Env], wrappers: list[tuple[str, dict[str, Any]]]) -> Callable[[], gym.Env]:
+    """``make_env`` with ``wrappers`` (class paths and keywords) applied in order: the training env only, so that
+    evaluations see the env's own reward."""
+
+    def make() -> gym.Env:
+        env = make_env()
+        for path, kwargs in wrappers:
+            module, name = path.rsplit(".", 1)
+            env = getattr(importlib.import_module(module), name)(env, **(kwargs or {}))
+        return env
+
+    return make
+
+
 def _peg_model(algo: str, seed: int, n_envs: int, quick: bool) -> Any:
     if algo == "tsmpdqn":
         env = make_vec_env(make_peg, n_envs=1, seed=seed)
         kwargs: dict[str, Any] = {"learning_starts": 50} if quick else {}
         return TSMPDQN("MlpPolicy", env, seed=seed, replay_buffer_kwargs={"handle_timeout_termination": False}, **kwargs)
-    env = make_vec_env(make_peg, n_envs=n_envs, seed=seed, vec_env_cls=SubprocVecEnv if n_envs > 1 else None)
-    n_steps = 32 if quick else 256
-    return HPPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(128, n_steps * n_envs), gamma=0.95, ent_coef=0.01,
-                handle_timeout_termination=False, seed=seed)  # fmt: skip
+    kwargs, wrappers = hppo_peg_settings()
+    if quick:
+        kwargs.update(n_steps=32, batch_size=32)
+    vec_env_cls = SubprocVecEnv if n_envs > 1 else None
+    env = make_vec_env(make_wrapped(make_peg, wrappers), n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls)
+    return HPPO("MlpPolicy", env, seed=seed, **kwargs)
 
 
 def run_peg(args: argparse.Namespace, out: Path) -> None:
