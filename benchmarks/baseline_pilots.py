@@ -66,6 +66,9 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "scaled_hard_target": {"tau": 1.0, "target_update_interval": 500,
                                "env_wrapper": [{"peg_envs.wrappers.ScaleReward": {"scale": 1e-3}}]},
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
+        # epsilon decays over 30% of the budget instead of 10%: at H = 10 the shipped runs mostly end truncated
+        # while still moving (results/failure_modes.md), as if they had seen too few paths that reach the hole
+        "explore_0.3": {"exploration_fraction": 0.3},
     },
     "tsmpdqn": {
         "shipped": {},

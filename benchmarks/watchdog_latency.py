@@ -14,17 +14,17 @@ watchdog period. Scenarios:
 * ``reads_only``: ``read_state`` requests, one every millisecond (only ``command_twist`` re-arms the watchdog);
 * ``loaded``: the logged-in client sends the most expensive frame the server accepts, back to back (a string of
   escaped quotes filling ``--max-message-bytes``, then more brackets than the depth limit, so that the depth
-  check scans it all), while strangers send 1 KiB frames of the same shape before login.
+  check scans it all), while strangers send 1 KiB frames of the same shape before login. This is the heaviest
+  load a second client can add: the server admits one holder, and any other connection, token or not, may send
+  at most 1 KiB before it is logged in (and is closed as ``busy`` when it logs in while the robot is held).
 
     python benchmarks/watchdog_latency.py [--trials 10] [--watchdog 0.25] [--max-message-bytes 65536]
 
 The server runs with ``--auth-lockout 0``: every connection comes from 127.0.0.1, and a lockout of that host
 would refuse the next trial's client; the strangers' frames are still decoded and counted.
 
-The stated guarantee (docs/guide/real_robot.md) is a margin of at most 50 ms. Measured on the 2-core development
-machine with other jobs running: median margin 0.2 to 1.3 ms per scenario, worst 10.1 ms over 50 trials.
-With the loaded case, 10 trials each: median 0.2 to 1.8 ms, worst 6.9 ms (loaded: median 1.8 ms, worst
-5.8 ms); with the quadratic depth check of before, one such frame held the event loop for seconds.
+The stated guarantee (docs/guide/real_robot.md) is a margin of at most 50 ms; the guide gives the margins this
+script measured.
 """
 
 from __future__ import annotations

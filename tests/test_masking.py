@@ -185,6 +185,35 @@ def test_without_action_masks_the_buffer_samples_are_sb3s():
     assert type(model.replay_buffer.sample(8)) is ReplayBufferSamples
 
 
+@pytest.mark.parametrize("algo", [*ALGORITHMS, "hppo"])
+def test_without_action_masks_no_mask_code_runs(algo, monkeypatch):
+    """An env without ``action_masks()`` must train and predict on the code paths that existed before masking: every
+    function that reads, checks or stores a mask raises here."""
+    import sb3_hybrid.common.prediction
+    import sb3_hybrid.hppo.hppo
+    import sb3_hybrid.tsmpdqn.tsmpdqn
+    from sb3_hybrid import HPPO
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("a mask function ran for an env without action_masks()")
+
+    for module, names in ((sb3_hybrid.tsmpdqn.tsmpdqn, ("check_action_masks", "get_action_masks", "store_next_action_masks",
+                                                         "enable_next_action_masks")),
+                          (sb3_hybrid.hppo.hppo, ("check_action_masks", "get_action_masks")),
+                          (sb3_hybrid.common.prediction, ("check_action_masks",))):
+        for name in names:
+            monkeypatch.setattr(module, name, refuse)
+    env = HybridBanditEnv()
+    if algo == "hppo":
+        model = HPPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=0)
+    else:
+        model = algo("MlpPolicy", env, seed=0, **SMALL)
+    model.learn(96)
+    obs, _ = env.reset(seed=1)
+    model.predict(obs, deterministic=True)
+    model.predict(obs, deterministic=False)
+
+
 def test_sb3_contrib_masked_evaluate_policy_with_the_off_policy_family():
     evaluation = pytest.importorskip("sb3_contrib.common.maskable.evaluation")
     model = PDQN("MlpPolicy", HybridMaskedBanditEnv(), seed=0, **SMALL)

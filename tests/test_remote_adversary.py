@@ -614,24 +614,39 @@ class PersistentTwistRobot(KinematicRobot):
         return self.read_state()
 
 
-@pytest.mark.parametrize("silent_at", [0.0, 0.002, 0.004, 0.008, 0.012, 0.02])
-def test_a_silent_client_leaves_a_persistent_twist_arm_within_1mm_of_the_workspace(silent_at):
-    """The client drives at the speed limit towards the +x wall and goes silent ``silent_at`` m before it (or is
-    refused first); the watchdog then stops the arm, which brakes: it must end within 1 mm of the workspace."""
+WORKSPACE_LOW, WORKSPACE_HIGH = np.array([-0.1, -0.1, 0.0]), np.array([0.05, 0.1, 0.1])
+DIRECTIONS = {"+x": [1.0, 0.0, 0.0], "-y": [0.0, -1.0, 0.0], "+z": [0.0, 0.0, 1.0], "-z": [0.0, 0.0, -1.0],
+              "+x+y": [1.0, 1.0, 0.0], "-x-y+z": [-1.0, -1.0, 1.0]}
+
+
+def _distance_to_wall(position, direction):
+    """Path length (m) from ``position`` along the unit ``direction`` to the workspace's boundary."""
+    ahead = np.where(direction > 0, (WORKSPACE_HIGH - position) / np.where(direction > 0, direction, 1.0),
+                     np.where(direction < 0, (WORKSPACE_LOW - position) / np.where(direction < 0, direction, 1.0), np.inf))
+    return float(ahead.min())
+
+
+@pytest.mark.parametrize(("heading", "silent_at"), [("+x", d) for d in (0.0, 0.002, 0.004, 0.008, 0.012, 0.02)]
+                         + [(h, d) for h in DIRECTIONS if h != "+x" for d in (0.0, 0.004)])
+def test_a_silent_client_leaves_a_persistent_twist_arm_within_1mm_of_the_workspace(heading, silent_at):
+    """The client drives at the speed limit towards a wall, a floor or a corner of the workspace and goes silent
+    ``silent_at`` m (path length) before it (or is refused first); the watchdog then stops the arm, which brakes: it
+    must end within 1 mm of the workspace on every axis."""
     from peg_envs.robots.base import RobotFault
     from peg_envs.robots.safety import SafetyRobot
 
+    direction = np.array(DIRECTIONS[heading]) / np.linalg.norm(DIRECTIONS[heading])
     robot = PersistentTwistRobot(position=[0.0, 0.0, 0.03], control_period=0.005)
     watchdog, latency = 0.1, 0.1  # generous latency: a loaded 2-core machine wakes the watchdog late
-    safe = SafetyRobot(robot, workspace_low=[-0.1, -0.1, 0.0], workspace_high=[0.05, 0.1, 0.1], max_linear_speed=0.05,
+    safe = SafetyRobot(robot, workspace_low=WORKSPACE_LOW, workspace_high=WORKSPACE_HIGH, max_linear_speed=0.05,
                        stop_horizon=watchdog + latency, stop_deceleration=0.5)
     with serve(safe, watchdog=watchdog) as server:
         remote = RemoteRobot(server.address, token=TOKEN, timeout=2.0)
         try:
-            deadline = time.monotonic() + 3.0
+            deadline = time.monotonic() + 4.0
             while time.monotonic() < deadline:
-                state = remote.command_twist(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
-                if state.position[0] >= 0.05 - silent_at:
+                state = remote.command_twist(np.concatenate([0.05 * direction, np.zeros(3)]))
+                if _distance_to_wall(state.position, direction) <= silent_at:
                     break
         except RobotFault:
             pass  # refused: the stop path would have left the workspace
@@ -639,4 +654,5 @@ def test_a_silent_client_leaves_a_persistent_twist_arm_within_1mm_of_the_workspa
         final = robot.read_state().position
         remote.close()
     assert robot.stops >= 1
-    assert final[0] <= 0.05 + 1e-3, f"the tool ended {1e3 * (final[0] - 0.05):.1f} mm outside the workspace"
+    outside = float(np.maximum(np.maximum(WORKSPACE_LOW - final, final - WORKSPACE_HIGH), 0.0).max())
+    assert outside <= 1e-3, f"heading {heading}: the tool ended {1e3 * outside:.1f} mm outside the workspace"

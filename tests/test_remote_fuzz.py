@@ -8,10 +8,6 @@ strings with lone surrogates. A second test turns it around: a scripted server a
 :class:`~peg_envs.robots.remote.RemoteRobot` with trickled, malformed, ill-shaped and frozen-clock replies, and
 the client must raise only its documented exceptions, each request within its deadline (:data:`CLIENT_REQUESTS`,
 :data:`CLIENT_BUDGET`).
-
-Measured on the 2-core development machine: 5000 frames (all answered) in 0.8-1.7 s, memory growth 0.3-0.5 MiB,
-the server test in 6-7 s; the client test about 290 requests in its 5 s budget (the trickled replies take their
-whole deadline).
 """
 
 from __future__ import annotations

@@ -18,13 +18,11 @@ from .cells import (
     velocity_step_duration,
 )
 
-# Time constants of the estimate, measured on the project's 2-core machine with one torch thread per run, by
-# `python -m benchmarks.experiments --calibrate` (see calibrate.py), under other jobs' load (load average 1.0 at
-# the start, 6.5 at the end): TRAIN is seconds of wall time per 1000 training env steps (primitives; 0.3 s
-# velocity steps for `continuous`) after learning starts, at H = 20, 2000 timed steps per method; EVAL is seconds
-# per 1000 env steps under random actions, without learning. A run under load 1.8-4.8 gave TRAIN 17.3 / 10.5 /
-# 18.0 / 11.5: on a shared machine the constants hold to about +-50 %. Two runs at once on 2 cores are assumed
-# not to slow each other. Remeasure after anything that changes the physics or the algorithms' speed.
+# Time constants of the estimate, from `python -m benchmarks.experiments --calibrate` (calibrate.py, one torch
+# thread): TRAIN is seconds of wall time per 1000 training env steps (primitives; 0.3 s velocity steps for
+# `continuous`) after learning starts, at H = 20; EVAL is seconds per 1000 env steps under random actions. They
+# only size the plan: machine load moves them by about +-50 %, and two runs on two cores are assumed not to slow
+# each other. Remeasure after anything that changes the physics or the algorithms' speed.
 TRAIN_S_PER_1000 = {"tsmpdqn": 11.0, "mpdqn": 11.2, "discrete": 17.2, "continuous": 18.4}
 EVAL_S_PER_1000 = {"tsmpdqn": 5.8, "mpdqn": 6.7, "discrete": 13.8, "continuous": 2.3}
 
