@@ -29,6 +29,7 @@ Usage::
     python benchmarks/hppo_benchmark.py --parts platform --platform-steps 200000 --seeds 3
     python benchmarks/hppo_benchmark.py --parts peg --peg-steps 100000 --peg-seconds 1800 --seeds 3 --n-envs 4
     python benchmarks/hppo_benchmark.py --parts speed --rounds 10
+    python benchmarks/hppo_benchmark.py --report   # redraw the figures from every seed's CSV in --out
 """
 
 from __future__ import annotations
@@ -188,6 +189,28 @@ def plot_curves(path: Path, rows: list[tuple[Any, ...]], x: int, y: int, xlabel:
     plt.close(figure)
 
 
+def plot_part(part: str, out: Path, rows: list[tuple[Any, ...]], suffix: str = "") -> None:
+    """The learning-curve figures of one part (``platform`` or ``peg``) from its CSV rows, as ``<part>_curves*.png``."""
+    if part == "platform":
+        plot_curves(out / f"platform_curves{suffix}.png", rows, 3, 5, "env steps", "mean return")
+        return
+    steps, timed = [r for r in rows if "steps" in r[1]], [r for r in rows if "time" in r[1]]
+    plot_curves(out / f"peg_curves_steps{suffix}.png", steps, 3, 6, "primitives", "success rate")
+    plot_curves(out / f"peg_curves_time{suffix}.png", timed, 4, 6, "seconds", "success rate")
+
+
+def report(out: Path) -> None:
+    """Redraw each part's figures from every CSV of it in ``out`` (the default seeds' and each ``_seeds<a>-<b>`` run's),
+    so that seeds run by separate commands share one figure."""
+    for part in ("platform", "peg"):
+        rows: list[tuple[Any, ...]] = []
+        for path in sorted(out.glob(f"{part}*.csv")):
+            with open(path, newline="") as file:
+                rows += [tuple(row) for row in list(csv.reader(file))[1:]]
+        if rows:
+            plot_part(part, out, rows)
+
+
 def _suffix(args: argparse.Namespace) -> str:
     """``""`` for the default seeds, else ``"_seeds<first>-<last>"``, so that runs on other seeds add files."""
     return "" if args.first_seed == 0 else f"_seeds{args.first_seed}-{args.first_seed + args.seeds - 1}"
@@ -220,7 +243,7 @@ def run_platform(args: argparse.Namespace, out: Path) -> None:
               f"({curve.rows[-1][1]:.0f} s); MP-DQN published {MP_DQN_PLATFORM_RETURN}")  # fmt: skip
     header = ["algo", "setting", "seed", "env_steps", "seconds", "mean_return", "success_rate"]
     write_rows(out / f"platform{_suffix(args)}.csv", header, rows)
-    plot_curves(out / f"platform_curves{_suffix(args)}.png", rows, 3, 5, "env steps", "mean return")
+    plot_part("platform", out, rows, _suffix(args))
     finals = [r[5] for r in rows if r[3] == max(q[3] for q in rows if q[2] == r[2])]
     print(f"platform: HPPO final return {np.mean(finals):.3f} +- {np.std(finals):.3f} over {len(finals)} seeds")
 
@@ -294,12 +317,7 @@ def run_peg(args: argparse.Namespace, out: Path) -> None:
                 print(f"peg: {algo:8s} {setting:16s} seed {seed}: {last[0]} primitives in {last[1]:.0f} s, "
                       f"success {last[3]:.2f}, return {last[2]:.1f}")  # fmt: skip
     write_rows(out / f"peg{_suffix(args)}.csv", header, rows)
-    plot_curves(
-        out / f"peg_curves_steps{_suffix(args)}.png", [r for r in rows if "steps" in r[1]], 3, 6, "primitives", "success rate"
-    )
-    plot_curves(
-        out / f"peg_curves_time{_suffix(args)}.png", [r for r in rows if "time" in r[1]], 4, 6, "seconds", "success rate"
-    )
+    plot_part("peg", out, rows, _suffix(args))
 
 
 # --- speed --------------------------------------------------------------------------------------------------------
@@ -362,6 +380,7 @@ def run_speed(args: argparse.Namespace, out: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="tiny budgets, every file still written (seconds)")
+    parser.add_argument("--report", action="store_true", help="only redraw the figures from every CSV in --out")
     parser.add_argument("--parts", nargs="+", choices=("platform", "peg", "speed"), default=["platform", "peg", "speed"])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
@@ -377,6 +396,9 @@ def main() -> None:
     if args.quick:
         args.seeds, args.n_envs, args.platform_steps, args.peg_steps, args.peg_seconds = 1, 2, 1024, 64, 3.0
         args.eval_every, args.eval_episodes, args.rounds = 512, 2, 2
+    if args.report:
+        report(args.out)
+        return
     th.set_num_threads(1)
     runners = {"platform": run_platform, "peg": run_peg, "speed": run_speed}
     for part in args.parts:
