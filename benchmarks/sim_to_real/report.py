@@ -109,7 +109,7 @@ the paper's real-robot Table II (30 trials, one model per method):
 {table}
 
 The paper deploys models trained on a tighter square for the round peg and the connectors; this table has only
-the square models, which the last three rows use once the twin knows those shapes.
+the square models, which the last three rows deploy on the twin's round peg and connector shapes.
 
 **Contact forces** at the `{gap}` gap, over every row above that has run: "mean peak force" is the mean over
 cells of each cell's mean of its per-trial peak force (the largest norm of the tared F/T force over a trial's
