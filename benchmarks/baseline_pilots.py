@@ -51,6 +51,10 @@ PILOT_EVAL_SEED_BASE = 40_000
 # sac.yml's first entry (v1) differed from the shipped one in these keys only (RL Zoo replaces a key whole)
 _SAC_V1: dict[str, Any] = {"env_kwargs": {"max_primitives": 20}, "env_wrapper": None}
 
+# the reward wrappers of sac.yml's square entry: the goal reward 1e3 scaled to 1, then 1 per cm of progress
+_SAC_WRAPPERS: list[dict[str, Any]] = [{"peg_envs.wrappers.ScaleReward": {"scale": 0.001}},
+                                       {"peg_envs.wrappers.PotentialShaping": {"scale": 1.0, "gamma": 1.0}}]
+
 #: what each variant replaces in the method's shipped hyperparams entry (empty: the file as it ships)
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "discrete": {
@@ -77,6 +81,12 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         # goal at r / (1 - gamma) (about 1e4 three millimetres short), more than a success is worth at H = 10.
         # Treating the truncation as terminal makes the learner's targets agree with the reward's reading.
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
+        # sac.yml's reward settings (what tsmpdqn_shaped gets), all three and one at a time: which of them is it
+        # that keeps the primitive methods from learning with them?
+        "sac_reward": {"env_wrapper": _SAC_WRAPPERS, "env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
+        "sac_scale_only": {"env_wrapper": _SAC_WRAPPERS[:1]},
+        "sac_shaping_only": {"env_wrapper": _SAC_WRAPPERS[1:]},
+        "sac_discount_only": {"env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
     },
     "continuous": {
         # the file as it ships (4-D twist, discounted reward to go, scaled and shaped reward)
