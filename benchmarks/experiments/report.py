@@ -139,7 +139,7 @@ def _ordering(rows: Rows, information: str) -> str:
     text = f"{prefix}, by success on the square: "
     if ranked:
         ranked.sort(key=lambda r: -r[0])
-        text += " > ".join(f"{name} {mean:.1f}%" + (f" ({n} seeds)" if n != len(SEEDS) else "")
+        text += " > ".join(f"{name} {mean:.1f}%" + (f" ({n} seed{'' if n == 1 else 's'})" if n != len(SEEDS) else "")
                            for mean, name, n in ranked)
     else:
         text += "no cell has run yet"
