@@ -225,9 +225,9 @@ def test_headline_shows_pending_cells_and_orders_the_rest(tmp_path):
     head = text.split("**Protocol")[0]
     assert "| MP-DQN | 85.0 ± 7.1 (2 of 5 seeds) | pending | pending | 100.0 ± 0.0 (2 of 5 seeds) |" in head
     assert "| TS-MP-DQN | pending | pending | pending | pending | pending | pending |" in head
-    assert ("On the env's reward, by success on the square: Discrete 95.0% (1 seeds) > MP-DQN 85.0% (2 seeds); "
+    assert ("On the env's reward, by success on the square: Discrete 95.0% (1 seed) > MP-DQN 85.0% (2 seeds); "
             "pending: TS-MP-DQN, Continuous.") in head
-    assert "With shaping, by success on the square: MP-DQN 100.0% (2 seeds) > Continuous 50.0% (1 seeds)" in head
+    assert "With shaping, by success on the square: MP-DQN 100.0% (2 seeds) > Continuous 50.0% (1 seed)" in head
     assert "MP-DQN +15.0" in head and "TS-MP-DQN pending" in head
     assert "| Continuous, env reward, 4x budget | 0 | pending | pending | pending |" in head
 
