@@ -54,6 +54,61 @@ def test_a_rammed_insertion_is_a_failure() -> None:
     assert (row["force_failures"], row["faults"], row["mean_primitives"]) == (1, 1, "8.00")
 
 
+def test_a_reset_the_safety_layer_stops_is_cleared_and_faults_the_last_trial() -> None:
+    import gymnasium as gym
+    import numpy as np
+
+    from peg_envs.robots.base import RobotFault
+    from peg_envs.task import HolePose
+
+    class Robot:
+        def __init__(self) -> None:
+            self.calls: list[str] = []
+            self.jammed = False
+
+        def read_state(self):
+            return type("State", (), {"force": np.array([0.0, 0.0, 4.0])})()
+
+        def command_twist(self, twist):
+            return self.read_state()
+
+        def reset_fault(self):
+            self.calls.append("reset_fault")
+
+        def configure(self, hole_position, hole_yaw):
+            self.calls.append(f"configure {np.asarray(hole_position).tolist()} {hole_yaw}")
+            self.jammed = False
+
+    class Env(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (1,))
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+
+        def __init__(self) -> None:
+            self.robot = Robot()
+            self.nominal_hole = HolePose(np.array([0.5, 0.0, 0.1]), 0.25)
+            self.resets: list[int | None] = []
+
+        def reset(self, *, seed=None, options=None):
+            self.resets.append(seed)
+            if self.robot.jammed:
+                raise RobotFault("safety stop latched (force 23 N above the limit of 20.0 N)")
+            return np.zeros(1, dtype=np.float32), {}
+
+        def step(self, action):
+            self.robot.command_twist(None)
+            self.robot.jammed = True  # the peg sticks in the hole: the next retract trips the force limit
+            return np.zeros(1, dtype=np.float32), 1.0, True, False, {"is_success": True, "n_primitives": 1}
+
+    recorder = run.TrialRecorder(Env())
+    recorder.reset(seed=7)
+    recorder.step(np.zeros(1))
+    assert [(t.inserted, t.fault) for t in recorder.trials] == [(True, False)]
+    recorder.reset(seed=8)
+    assert recorder.env.unwrapped.resets == [7, 8, 8]  # the same trial, reset again after the operator's clear
+    assert recorder.env.unwrapped.robot.calls == ["reset_fault", "configure [0.5, 0.0, 0.1] 0.25"]
+    assert [(t.inserted, t.fault) for t in recorder.trials] == [(True, True)]  # its success stands, its stop counts
+
+
 def test_every_task_has_a_twin_and_an_unknown_shape_fails_its_task_clearly(monkeypatch) -> None:
     for task in plan.TASKS:
         run.check_twin(Cell("tsmpdqn", 0, task, "default"), {})

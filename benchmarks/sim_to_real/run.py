@@ -24,6 +24,7 @@ import numpy as np
 
 from benchmarks.experiments import evaluate, zoo
 from benchmarks.experiments.cells import METHODS, TRANSFER_HORIZON, Settings
+from peg_envs.robots.base import RobotFault
 
 from .plan import EVAL_SEED_BASE, FORCE_LIMIT_N, SERVER_START_TIMEOUT_S, TASKS, WATCHDOG_S, Cell, parse_gap
 
@@ -53,7 +54,11 @@ class Trial:
 
 class TrialRecorder(gym.Wrapper):
     """Records each episode's end and the peak force of every state the robot returned during it, and clears a
-    latched safety fault before the next reset (the operator's decision on a real cell: here every trial is one)."""
+    latched safety fault before the next reset (the operator's decision on a real cell: here every trial is one).
+
+    A reset that the safety layer stops (the retract out of the last trial's hole jams above the force limit) is
+    what an operator clears by hand: the recorder clears the fault, frees the peg (the twin's ``configure``
+    resets its physics) and resets again with the same arguments; the last trial counts as a fault."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -74,7 +79,15 @@ class TrialRecorder(gym.Wrapper):
         if self._faulted:
             self._robot.reset_fault()
             self._faulted = False
-        obs, info = self.env.reset(**kwargs)
+        try:
+            obs, info = self.env.reset(**kwargs)
+        except RobotFault:
+            self._robot.reset_fault()
+            hole = self.env.unwrapped.nominal_hole  # type: ignore[attr-defined]  # a peg env's
+            self._robot.configure(hole_position=hole.position, hole_yaw=hole.yaw)
+            if self.trials:
+                self.trials[-1].fault = True
+            obs, info = self.env.reset(**kwargs)
         self._peak = 0.0
         return obs, info
 
