@@ -44,6 +44,17 @@ def test_tiny_run_resumes_and_reports(results: Path, capsys: pytest.CaptureFixtu
     assert (results / "sim_to_real.png").stat().st_size > 0
 
 
+def test_models_from_another_folder(results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "elsewhere"
+    args = ["--results", str(out), "--methods", "tsmpdqn", "--seeds", "0", "--tasks", "square", "--no-curve",
+            "--trials", "1"]
+    assert cli.main(args) == 1  # out/models does not exist
+    assert f"no model {out / 'models' / MODEL.name}" in capsys.readouterr().err
+    assert cli.main([*args, "--models", str(results / "models")]) == 0
+    rows = store.read_csv(out / "sim_to_real.csv")
+    assert [(r["method"], r["seed"], r["task"], r["trials"]) for r in rows] == [("tsmpdqn", "0", "square", "1")]
+
+
 def test_a_rammed_insertion_is_a_failure() -> None:
     limit = plan.FORCE_LIMIT_N
     assert run.trial_success(True, limit) and not run.trial_success(True, limit + 0.1)

@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--results", type=Path, default=default_results(),
                         help="results folder: models/ is read, sim_to_real.csv / .md / .png are written")
+    parser.add_argument("--models", type=Path, default=None,
+                        help="the models' folder instead of RESULTS/models (another run's models, evaluated into RESULTS)")
     parser.add_argument("--tasks", "--only", type=_list, default=None, metavar="T1,T2",
                         help=f"tasks to run (globs): {', '.join(TASKS)}; default all")
     parser.add_argument("--methods", type=_list, default=None, metavar="M1,M2", help="methods (globs); default all")
@@ -88,7 +90,7 @@ def _outcomes(todo: Sequence[Cell], results: Path, args: argparse.Namespace) -> 
     interpreters (spawned: no torch or socket state shared)."""
     from .run import worker
 
-    jobs = (str(results / "models"), args.trials, args.force_limit)
+    jobs = (str(models_dir(args)), args.trials, args.force_limit)
     if args.jobs == 1:
         for cell in todo:
             yield worker(cell, *jobs)
@@ -96,6 +98,10 @@ def _outcomes(todo: Sequence[Cell], results: Path, args: argparse.Namespace) -> 
     with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for future in concurrent.futures.as_completed([pool.submit(worker, cell, *jobs) for cell in todo]):
             yield future.result()
+
+
+def models_dir(args: argparse.Namespace) -> Path:
+    return args.models if args.models is not None else args.results / "models"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -112,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for gap in args.gaps:
             parse_gap(gap)
-        cells = select(all_cells(results / "models", curve=not args.no_curve, gaps=args.gaps), args.tasks, args.methods,
+        cells = select(all_cells(models_dir(args), curve=not args.no_curve, gaps=args.gaps), args.tasks, args.methods,
                        args.seeds)
     except ValueError as error:
         parser.error(str(error))
@@ -126,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for cell in todo:
             print(f"  {cell.name}  (model {cell.model_name})")
         return 0
+    results.mkdir(parents=True, exist_ok=True)
     errors: list[str] = []
     for cell, row, reason in _outcomes(todo, results, args):
         if row is None:
