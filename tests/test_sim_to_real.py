@@ -55,6 +55,25 @@ def test_models_from_another_folder(results: Path, tmp_path: Path, capsys: pytes
     assert [(r["method"], r["seed"], r["task"], r["trials"]) for r in rows] == [("tsmpdqn", "0", "square", "1")]
 
 
+def test_the_page_lists_the_gaps_run_besides_the_tables() -> None:
+    from benchmarks.sim_to_real import report
+
+    def row(method: str, task: str, gap: str, rate: float) -> dict[str, str]:
+        return {"method": method, "seed": "0", "task": task, "gap": gap, "success_rate": str(rate)}
+
+    rows = [row("tsmpdqn", "square", "default", 0.8), row("tsmpdqn", "square", "none", 0.9),  # the curve's x0
+            row("tsmpdqn", "ethernet", "default", 0.3)]
+    assert report.other_gaps_markdown(rows) == ""
+    rows += [row("tsmpdqn", "ethernet", "none", 0.5), row("mpdqn", "square", "hard", 0.25)]
+    lines = report.other_gaps_markdown(rows).strip().splitlines()
+    assert lines[4:] == [
+        "| Square | `default` | 80.0 (1) | pending | pending | pending |",
+        "| Square | `hard` | pending | 25.0 (1) | pending | pending |",
+        "| Ethernet | `default` | 30.0 (1) | pending | pending | pending |",
+        "| Ethernet | `none` | 50.0 (1) | pending | pending | pending |",
+    ]
+
+
 def test_a_rammed_insertion_is_a_failure() -> None:
     limit = plan.FORCE_LIMIT_N
     assert run.trial_success(True, limit) and not run.trial_success(True, limit + 0.1)

@@ -90,6 +90,25 @@ def curve_markdown(rows: Sequence[dict[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def other_gaps_markdown(rows: Sequence[dict[str, str]]) -> str:
+    """Tasks run at gaps besides the table's (``--gaps``), each with its table-gap row above them; empty if none."""
+    curve_gaps = {gap_label("default", s) for s in CURVE_SEVERITIES}
+    extra = sorted({(r["task"], r["gap"]) for r in rows if r["gap"] != TABLE_GAP
+                    and not (r["task"] == CURVE_TASK and r["gap"] in curve_gaps)},
+                   key=lambda tg: (list(TASKS).index(tg[0]) if tg[0] in TASKS else len(TASKS), tg))
+    if not extra:
+        return ""
+    methods = methods_in(rows)
+    lines = ["**Other gaps** (cells run with `--gaps`), each task's table row first:", "",
+             "| task | gap | " + " | ".join(METHODS[m].label for m in methods) + " |", "|---|---|" + "---|" * len(methods)]
+    for task in dict.fromkeys(t for t, _ in extra):
+        for gap in [TABLE_GAP, *(g for t, g in extra if t == task)]:
+            label = TASKS[task].label if task in TASKS else task
+            cells = " | ".join(_cell_text(_rates(rows, m, task, gap)) for m in methods)
+            lines.append(f"| {label} | `{gap}` | {cells} |")
+    return "\n".join(lines) + "\n\n"
+
+
 PAGE = """# Sim-to-real: the paper's Table II on the digital twin with a reality gap
 
 Written by `{command}` from `sim_to_real.csv`; how to run and resume it, and what the gap is:
@@ -123,7 +142,7 @@ twice its departure from the simulator; every perturbation scaled, `peg_envs.rob
 
 {curve}
 
-![sim-to-real]({png})
+{other}![sim-to-real]({png})
 
 Regenerate the figure and this page: `{command}`.
 """
@@ -132,7 +151,7 @@ Regenerate the figure and this page: `{command}`.
 def write_page(path: Path, rows: Sequence[dict[str, str]], png_name: str) -> None:
     text = PAGE.format(command=COMMAND, gap=TABLE_GAP, trials=TRIALS, seed0=EVAL_SEED_BASE, seed1=EVAL_SEED_BASE + TRIALS - 1,
                        limit=FORCE_LIMIT_N, table=table_markdown(rows), forces=force_markdown(rows),
-                       curve=curve_markdown(rows), png=png_name)
+                       curve=curve_markdown(rows), other=other_gaps_markdown(rows), png=png_name)
     store.atomic_write_bytes(path, text.encode())
 
 
