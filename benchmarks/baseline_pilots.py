@@ -55,6 +55,15 @@ _SAC_V1: dict[str, Any] = {"env_kwargs": {"max_primitives": 20}, "env_wrapper": 
 _SAC_WRAPPERS: list[dict[str, Any]] = [{"peg_envs.wrappers.ScaleReward": {"scale": 0.001}},
                                        {"peg_envs.wrappers.PotentialShaping": {"scale": 1.0, "gamma": 1.0}}]
 
+# sac.yml's reward settings (what the *_shaped methods get), all three and one at a time: which of them is it that
+# keeps the primitive methods from learning with them?
+_SAC_REWARD_VARIANTS: dict[str, dict[str, Any]] = {
+    "sac_reward": {"env_wrapper": _SAC_WRAPPERS, "env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
+    "sac_scale_only": {"env_wrapper": _SAC_WRAPPERS[:1]},
+    "sac_shaping_only": {"env_wrapper": _SAC_WRAPPERS[1:]},
+    "sac_discount_only": {"env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
+}
+
 #: what each variant replaces in the method's shipped hyperparams entry (empty: the file as it ships)
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "discrete": {
@@ -81,13 +90,9 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         # goal at r / (1 - gamma) (about 1e4 three millimetres short), more than a success is worth at H = 10.
         # Treating the truncation as terminal makes the learner's targets agree with the reward's reading.
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
-        # sac.yml's reward settings (what tsmpdqn_shaped gets), all three and one at a time: which of them is it
-        # that keeps the primitive methods from learning with them?
-        "sac_reward": {"env_wrapper": _SAC_WRAPPERS, "env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
-        "sac_scale_only": {"env_wrapper": _SAC_WRAPPERS[:1]},
-        "sac_shaping_only": {"env_wrapper": _SAC_WRAPPERS[1:]},
-        "sac_discount_only": {"env_kwargs": {"max_primitives": 20, "reward_to_go_discount": 0.95}},
+        **_SAC_REWARD_VARIANTS,
     },
+    "mpdqn": {"shipped": {}, **_SAC_REWARD_VARIANTS},
     "continuous": {
         # the file as it ships (4-D twist, discounted reward to go, scaled and shaped reward)
         "shipped": {},
