@@ -47,7 +47,8 @@ def write_figure(settings: Settings, curves: list[dict[str, str]]) -> Path | Non
             xs = [p["x"] for p in points]
             if not spec.continues:
                 budget_x = max(budget_x, xs[-1])
-            line, = ax.plot(xs, means, style, color=COLOURS[spec.timing_key], label=f"{spec.label} ({n} seeds)")
+            label = f"{spec.label} ({n} seed{'' if n == 1 else 's'})"
+            line, = ax.plot(xs, means, style, color=COLOURS[spec.timing_key], label=label)
             ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2)
             hours = [p["robot_time"] / 3600 for p in points]
             ax_time.plot(hours, means, style, color=line.get_color())
