@@ -40,7 +40,7 @@ def test_tiny_run_resumes_and_reports(results: Path, capsys: pytest.CaptureFixtu
     (results / "sim_to_real.md").unlink()
     assert cli.main(["--results", str(results), "--report"]) == 0
     page = (results / "sim_to_real.md").read_text()
-    assert "96.7" in page and "python -m benchmarks.sim_to_real --report" in page
+    assert "96.7" in page and f"python -m benchmarks.sim_to_real --results {results} --report" in page
     assert (results / "sim_to_real.png").stat().st_size > 0
 
 

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks.experiments import store
-from benchmarks.experiments.cells import METHODS
+from benchmarks.experiments.cells import METHODS, REPO
 
 from .plan import (
     CURVE_SEVERITIES,
@@ -25,6 +26,17 @@ from .plan import (
 
 #: printed under the figure and in the page, so that a reader knows how to regenerate them
 COMMAND = "python -m benchmarks.sim_to_real --report"
+
+
+def command(results: Path) -> str:
+    """:data:`COMMAND` for the page in ``results``: with ``--results`` unless that is the default folder."""
+    from .plan import default_results
+
+    results = results.resolve()
+    if results == default_results().resolve():
+        return COMMAND
+    shown = results.relative_to(REPO) if results.is_relative_to(REPO) else results
+    return f"python -m benchmarks.sim_to_real --results {shown} --report"
 
 
 def _rows(rows: Sequence[dict[str, str]], method: str, task: str, gap: str) -> list[dict[str, str]]:
@@ -112,15 +124,16 @@ def other_gaps_markdown(rows: Sequence[dict[str, str]]) -> str:
 PAGE = """# Sim-to-real: the paper's Table II on the digital twin with a reality gap
 
 Written by `{command}` from `sim_to_real.csv`; how to run and resume it, and what the gap is:
-[docs/guide/sim_to_real.md](../docs/guide/sim_to_real.md).
+[docs/guide/sim_to_real.md]({guide}).
 
-Every square-trained H = 20 model of the simulation table (`results/models/`), deployed zero-shot through
-`PegReal-v0` (the discrete baseline through its `DiscretePrimitives` wrapper, the velocity baseline through
-`PegRealVelocityEnv`) and `peg-robot-server` on loopback onto the MuJoCo twin of each task's shape, with the
-`{gap}` reality gap; the `(Trans)` rows deploy the models fine-tuned on that shape. {trials} deterministic trials
-per model, reset with seeds {seed0}-{seed1} (disjoint from the training, tuning, curve and final-evaluation seeds).
-A trial succeeds when the peg is in and its peak contact force stayed at or under the safety layer's
-{limit:g} N (the layer also stops the arm on a reading above it: such a trial is a fault).
+Every square-trained H = 20 model of the run's models folder (`models/` beside this page unless `--models` named
+another; in `results/`, the simulation table's), deployed zero-shot through `PegReal-v0` (the discrete baseline
+through its `DiscretePrimitives` wrapper, the velocity baseline through `PegRealVelocityEnv`) and
+`peg-robot-server` on loopback onto the MuJoCo twin of each task's shape, with the `{gap}` reality gap; the
+`(Trans)` rows deploy the models fine-tuned on that shape. {trials} deterministic trials per model, reset with
+seeds {seed0}-{seed1} (disjoint from the training, tuning, curve and final-evaluation seeds). A trial succeeds
+when the peg is in and its peak contact force stayed at or under the safety layer's {limit:g} N (the layer also
+stops the arm on a reading above it: such a trial is a fault).
 
 **Success %** (mean ± std over training seeds, the number of seeds in brackets; "pending": not run yet), beside
 the paper's real-robot Table II (30 trials, one model per method):
@@ -149,7 +162,9 @@ Regenerate the figure and this page: `{command}`.
 
 
 def write_page(path: Path, rows: Sequence[dict[str, str]], png_name: str) -> None:
-    text = PAGE.format(command=COMMAND, gap=TABLE_GAP, trials=TRIALS, seed0=EVAL_SEED_BASE, seed1=EVAL_SEED_BASE + TRIALS - 1,
+    guide = os.path.relpath(REPO / "docs" / "guide" / "sim_to_real.md", path.parent.resolve())
+    text = PAGE.format(command=command(path.parent), guide=guide, gap=TABLE_GAP, trials=TRIALS, seed0=EVAL_SEED_BASE,
+                       seed1=EVAL_SEED_BASE + TRIALS - 1,
                        limit=FORCE_LIMIT_N, table=table_markdown(rows), forces=force_markdown(rows),
                        curve=curve_markdown(rows), other=other_gaps_markdown(rows), png=png_name)
     store.atomic_write_bytes(path, text.encode())
@@ -192,7 +207,7 @@ def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> None:
     ax_curve.set_title(f"robustness: {CURVE_TASK}")
     if ax_curve.lines:
         ax_curve.legend(fontsize=7)
-    fig.text(0.01, 0.01, f"regenerate: {COMMAND}", fontsize=7, color="gray")
+    fig.text(0.01, 0.01, f"regenerate: {command(path.parent)}", fontsize=7, color="gray")
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
