@@ -92,7 +92,14 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "timeout_terminal": {"replay_buffer_kwargs": {"handle_timeout_termination": False}},
         **_SAC_REWARD_VARIANTS,
     },
-    "mpdqn": {"shipped": {}, **_SAC_REWARD_VARIANTS},
+    "mpdqn": {
+        "shipped": {},
+        **_SAC_REWARD_VARIANTS,
+        # The reward times 1e-3 alone takes MP-DQN to 0%. Everything in its update is equivariant to the reward's
+        # scale but the gradient clip (max_grad_norm 10, which the unscaled reward's gradients exceed at every step):
+        # the clip times 1e-3 tells whether the clip's place relative to the gradients is what the scaling moves.
+        "sac_scale_only_clip_0.01": {"env_wrapper": _SAC_WRAPPERS[:1], "max_grad_norm": 0.01},
+    },
     "continuous": {
         # the file as it ships (4-D twist, discounted reward to go, scaled and shaped reward)
         "shipped": {},
