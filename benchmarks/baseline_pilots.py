@@ -95,9 +95,9 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "mpdqn": {
         "shipped": {},
         **_SAC_REWARD_VARIANTS,
-        # The reward times 1e-3 alone takes MP-DQN to 0%. Everything in its update is equivariant to the reward's
-        # scale but the gradient clip (max_grad_norm 10, which the unscaled reward's gradients exceed at every step):
-        # the clip times 1e-3 tells whether the clip's place relative to the gradients is what the scaling moves.
+        # The reward times 1e-3 alone takes MP-DQN to 0%. Its update follows the reward's scale (MSE, Adam) but for
+        # the initial weights, Adam's epsilon and the gradient clip (max_grad_norm 10, which the unscaled reward's
+        # gradients exceed at every step): the clip times 1e-3 tells whether the clip is what the scaling moves.
         "sac_scale_only_clip_0.01": {"env_wrapper": _SAC_WRAPPERS[:1], "max_grad_norm": 0.01},
     },
     "continuous": {
