@@ -109,6 +109,11 @@ METHODS = {m.name: m for m in (
 )}
 
 
+def seeds_text(n: int) -> str:
+    """``"1 seed"``, ``"2 seeds"``: how many training seeds are behind a number."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 #: the headline's rows: each method family on the env's reward and with Continuous's shaping, side by side
 HEADLINE = (
     ("TS-MP-DQN", "tsmpdqn", "tsmpdqn_shaped"),

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import store
-from .cells import INFORMATION_LABELS, METHODS, Settings
+from .cells import INFORMATION_LABELS, METHODS, Settings, seeds_text
 from .curves import curve_points
 
 #: printed under the figure, so that a reader of the image knows how to regenerate it
@@ -47,8 +47,7 @@ def write_figure(settings: Settings, curves: list[dict[str, str]]) -> Path | Non
             xs = [p["x"] for p in points]
             if not spec.continues:
                 budget_x = max(budget_x, xs[-1])
-            label = f"{spec.label} ({n} seed{'' if n == 1 else 's'})"
-            line, = ax.plot(xs, means, style, color=COLOURS[spec.timing_key], label=label)
+            line, = ax.plot(xs, means, style, color=COLOURS[spec.timing_key], label=f"{spec.label} ({seeds_text(n)})")
             ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2)
             hours = [p["robot_time"] / 3600 for p in points]
             ax_time.plot(hours, means, style, color=line.get_color())

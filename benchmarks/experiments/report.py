@@ -24,6 +24,7 @@ from .cells import (
     TRANSFER_HORIZON,
     Settings,
     method_seeds,
+    seeds_text,
     velocity_step_duration,
 )
 from .curves import curve_points, robot_time_to
@@ -139,7 +140,7 @@ def _ordering(rows: Rows, information: str) -> str:
     text = f"{prefix}, by success on the square: "
     if ranked:
         ranked.sort(key=lambda r: -r[0])
-        text += " > ".join(f"{name} {mean:.1f}%" + (f" ({n} seed{'' if n == 1 else 's'})" if n != len(SEEDS) else "")
+        text += " > ".join(f"{name} {mean:.1f}%" + (f" ({seeds_text(n)})" if n != len(SEEDS) else "")
                            for mean, name, n in ranked)
     else:
         text += "no cell has run yet"

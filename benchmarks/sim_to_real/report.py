@@ -21,6 +21,7 @@ from .plan import (
     TABLE_GAP,
     TASKS,
     TRIALS,
+    default_results,
     gap_label,
 )
 
@@ -30,8 +31,6 @@ COMMAND = "python -m benchmarks.sim_to_real --report"
 
 def command(results: Path) -> str:
     """:data:`COMMAND` for the page in ``results``: with ``--results`` unless that is the default folder."""
-    from .plan import default_results
-
     results = results.resolve()
     if results == default_results().resolve():
         return COMMAND
@@ -114,8 +113,8 @@ def other_gaps_markdown(rows: Sequence[dict[str, str]]) -> str:
     lines = ["**Other gaps** (cells run with `--gaps`), each task's table row first:", "",
              "| task | gap | " + " | ".join(METHODS[m].label for m in methods) + " |", "|---|---|" + "---|" * len(methods)]
     for task in dict.fromkeys(t for t, _ in extra):
+        label = TASKS[task].label if task in TASKS else task
         for gap in [TABLE_GAP, *(g for t, g in extra if t == task)]:
-            label = TASKS[task].label if task in TASKS else task
             cells = " | ".join(_cell_text(_rates(rows, m, task, gap)) for m in methods)
             lines.append(f"| {label} | `{gap}` | {cells} |")
     return "\n".join(lines) + "\n\n"
