@@ -17,14 +17,15 @@ NEEDS_TORCH = {"torch", "stable_baselines3", "sb3_contrib", "sb3_hybrid", "rl_zo
 NEEDS_TORCH |= {"optuna", "psycopg", "postgres_server", "hatchling"}  # not installed there either
 NEEDS_TORCH |= {"benchmarks"}  # the repository's scripts import sb3_hybrid, and that pytest keeps the root off sys.path
 
-#: modules that need torch without importing it, in subprocesses: the examples, the paper-table benchmark and the
-#: HPPO benchmark (all train); test_rendering runs tests/render_checks.py in a pytest of its own, which loads tests/conftest.py
-#: (torch) and trains with RL Zoo; test_tuning_protocol imports benchmarks.tuning_protocol, which imports the
-#: paper-table package benchmarks.experiments (sb3_hybrid.zoo, yaml)
+#: modules that need torch without importing it, in subprocesses: the examples, the paper-table, quick-start and
+#: HPPO benchmarks (all train); test_rendering runs tests/render_checks.py in a pytest of its own, which loads
+#: tests/conftest.py (torch) and trains with RL Zoo; test_tuning_protocol imports benchmarks.tuning_protocol, which
+#: imports the paper-table package benchmarks.experiments (sb3_hybrid.zoo, yaml)
 EXCLUDED = {
     "test_examples.py",
     "test_hppo_benchmark.py",
     "test_paper_table.py",
+    "test_quickstart_benchmark.py",
     "test_rendering.py",
     "test_tuning_protocol.py",
 }

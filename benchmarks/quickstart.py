@@ -14,6 +14,7 @@ import argparse
 import os
 import subprocess
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,10 +87,11 @@ def report(results_dir: Path) -> str:
         rates = np.array([100 * float(r["success_rate"]) for r in rows])
         primitives = sorted({r["primitives"] for r in rows})
         trials = sorted({r["trials"] for r in rows})
-        lines += [f"Each seed S ran `{shown_command(int(primitives[0]))}` with the shipped `hyperparams/tsmpdqn.yml` "
-                  f"and no other flag; its model was evaluated deterministically on {'/'.join(trials)} trials of "
-                  f"{ENV_ID} reset with seeds {EVAL_SEED_BASE}-{EVAL_SEED_BASE + int(trials[-1]) - 1}, none used in "
-                  "training.", "",
+        text = (f"Each seed S ran `{shown_command(int(primitives[0]))}` with the shipped `hyperparams/tsmpdqn.yml` "
+                f"and no other flag; its model was evaluated deterministically on {'/'.join(trials)} trials of "
+                f"{ENV_ID} reset with seeds {EVAL_SEED_BASE}-{EVAL_SEED_BASE + int(trials[-1]) - 1}, none used in "
+                "training.")
+        lines += [textwrap.fill(text, 115, break_on_hyphens=False, break_long_words=False), "",
                   "| seed | success % | mean primitives of the successes |", "|---|---|---|"]
         lines += [f"| {r['seed']} | {100 * float(r['success_rate']):.1f} | {r['mean_primitives'] or '-'} |" for r in rows]
         std = rates.std(ddof=1) if len(rates) > 1 else 0.0

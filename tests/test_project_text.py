@@ -67,12 +67,13 @@ def test_results_hold_data_and_pages_only() -> None:
 
 def test_readme_results_are_the_result_pages_numbers() -> None:
     """Every "mean ± std" of the README's Results section is a number of the pages the benchmarks write, so the
-    README cannot drift from what `python benchmarks/paper_table.py` and `python -m benchmarks.sim_to_real` regenerate."""
+    README cannot drift from what `python benchmarks/paper_table.py`, `python benchmarks/quickstart.py` and
+    `python -m benchmarks.sim_to_real` regenerate."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     results = readme.split("## Results", 1)[1].split("\n## ", 1)[0]
     pages = "".join(page.read_text(encoding="utf-8") for page in (ROOT / "results").rglob("*.md") if page.name in
-                    ("paper_table.md", "sim_to_real.md"))
+                    ("paper_table.md", "quickstart.md", "sim_to_real.md"))
     numbers = re.findall(r"\d+\.\d ± \d+\.\d", results)
     assert len(numbers) >= 10, "the README's Results section lost its tables"
     missing = [number for number in numbers if number not in pages]
-    assert not missing, f"README results not in a results/ paper_table.md or sim_to_real.md: {missing}"
+    assert not missing, f"README results not in a results/ paper_table.md, quickstart.md or sim_to_real.md: {missing}"
