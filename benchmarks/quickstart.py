@@ -11,7 +11,7 @@ with seeds 20000-20099, the env built through the file's RL Zoo pipeline. Rows g
 from __future__ import annotations
 
 import argparse
-import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -22,10 +22,9 @@ from pathlib import Path
 if not __package__:
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import numpy as np
-
 from benchmarks.experiments import evaluate, store, zoo
-from benchmarks.experiments.cells import EVAL_SEED_BASE, METHODS, Settings
+from benchmarks.experiments.cells import EVAL_SEED_BASE, METHODS, Settings, seeds_text
+from benchmarks.experiments.report import mean_std
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
@@ -66,7 +65,7 @@ def run_seed(seed: int, primitives: int, trials: int, results_dir: Path) -> dict
     start = time.perf_counter()
     if not model_path.is_file():
         if log_folder.exists():  # a killed run's partial folder would make RL Zoo count up to _2
-            subprocess.run(["rm", "-rf", str(log_folder)], check=True)
+            shutil.rmtree(log_folder)
         log_folder.mkdir(parents=True)
         with open(log_folder / "train.log", "w") as log:
             subprocess.run(train_command(seed, primitives, log_folder), check=True, stdout=log, stderr=subprocess.STDOUT,
@@ -84,7 +83,7 @@ def report(results_dir: Path) -> str:
     if not rows:
         lines.append("No seed has run yet.")
     else:
-        rates = np.array([100 * float(r["success_rate"]) for r in rows])
+        mean, std = mean_std([100 * float(r["success_rate"]) for r in rows])
         primitives = sorted({r["primitives"] for r in rows})
         trials = sorted({r["trials"] for r in rows})
         text = (f"Each seed S ran `{shown_command(int(primitives[0]))}` with the shipped `hyperparams/tsmpdqn.yml` "
@@ -94,8 +93,7 @@ def report(results_dir: Path) -> str:
         lines += [textwrap.fill(text, 115, break_on_hyphens=False, break_long_words=False), "",
                   "| seed | success % | mean primitives of the successes |", "|---|---|---|"]
         lines += [f"| {r['seed']} | {100 * float(r['success_rate']):.1f} | {r['mean_primitives'] or '-'} |" for r in rows]
-        std = rates.std(ddof=1) if len(rates) > 1 else 0.0
-        lines += ["", f"Mean ± std over {len(rows)} seed{'s' if len(rows) > 1 else ''}: {rates.mean():.1f} ± {std:.1f}%."]
+        lines += ["", f"Mean ± std over {seeds_text(len(rows))}: {mean:.1f} ± {std:.1f}%."]
     text = "\n".join(lines) + "\n"
     store.atomic_write_bytes(results_dir / "quickstart.md", text.encode())
     return text
@@ -112,8 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.primitives < 1 or args.trials < 1:
         parser.error("--primitives and --trials must be at least 1")
     if not args.report:
-        zoo.set_one_thread()
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        zoo.set_one_thread()  # the training subprocesses inherit it
         csv_path = args.results_dir / "quickstart.csv"
         for seed in args.seeds:
             if any(r["seed"] == str(seed) for r in store.read_csv(csv_path)):

@@ -46,7 +46,8 @@ PAPER_FINE_TUNE = {("tsmpdqn", "triangle"): 92.8, ("tsmpdqn", "pentagon"): 83.4,
 Rows = list[dict[str, str]]
 
 
-def _stats(values: Sequence[float]) -> tuple[float, float]:
+def mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample std over training seeds (std 0 for one seed)."""
     return float(np.mean(values)), (float(np.std(values, ddof=1)) if len(values) > 1 else 0.0)
 
 
@@ -74,7 +75,7 @@ def _cell_values(rows: Rows, method: str, horizon: int, eval_env: str, strategy:
 
 def _fmt(values: dict[int, float], paper: float | None) -> str:
     n = len(values)
-    mean, std = _stats(list(values.values())) if n else (None, 0.0)
+    mean, std = mean_std(list(values.values())) if n else (None, 0.0)
     ours = f"{mean:.1f} ± {std:.1f}" if mean is not None else "-"
     missing = [s for s in SEEDS if s not in values]
     seeds = f"{n}" + (f" (missing {', '.join(map(str, missing))})" if missing and n else "")
@@ -108,7 +109,7 @@ def _short(values: dict[int, float], expected: int = len(SEEDS)) -> str:
     """``mean ± std`` with the number of seeds when it is not all of them; ``pending`` without any."""
     if not values:
         return "pending"
-    mean, std = _stats(list(values.values()))
+    mean, std = mean_std(list(values.values()))
     return f"{mean:.1f} ± {std:.1f}" + (f" ({len(values)} of {expected} seeds)" if len(values) != expected else "")
 
 
@@ -133,7 +134,7 @@ def _ordering(rows: Rows, information: str) -> str:
     for family in HEADLINE:
         values = _square(rows, family[column])
         if values:
-            ranked.append((_stats(list(values.values()))[0], family[0], len(values)))
+            ranked.append((mean_std(list(values.values()))[0], family[0], len(values)))
         else:
             pending.append(family[0])
     prefix = {"env_reward": "On the env's reward", "shaped": "With shaping"}[information]
@@ -155,7 +156,7 @@ def _shaping_effect(rows: Rows) -> str:
     for label, own, shaped in HEADLINE:
         a, b = _square(rows, own), _square(rows, shaped)
         if a and b:
-            diff = _stats(list(b.values()))[0] - _stats(list(a.values()))[0]
+            diff = mean_std(list(b.values()))[0] - mean_std(list(a.values()))[0]
             parts.append(f"{label} {'+' if diff >= 0 else '-'}{abs(diff):.1f}")
         else:
             parts.append(f"{label} pending")
